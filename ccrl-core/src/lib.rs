@@ -1,0 +1,36 @@
+//! Core traits and numerics of ccrl, the chance-constrained reinforcement
+//! learning framework.
+//!
+//! A plant is a [`System`]: dynamics, reward and constraint written once,
+//! generic over [`Real`] numbers, so that the same code runs on `f64` for
+//! simulation and on dual numbers for exact Jacobians ([`jacobian`]).
+//! Policies and critics are batched multi-layer perceptrons ([`mlp`]) whose
+//! forward and reverse passes are dense matrix products. The [`rollout`]
+//! engine simulates many trajectories in parallel and back-propagates the
+//! discounted return and the smoothed constraint cost through the dynamics
+//! with an adjoint recursion.
+//!
+//! This crate does no I/O: configuration files, logging and plotting live in
+//! the crates that use it.
+
+pub mod activation;
+pub mod adam;
+pub mod bounds;
+pub mod error;
+pub mod evaluation;
+pub mod initial;
+pub mod jacobian;
+pub mod mlp;
+pub mod noise;
+pub mod policy;
+pub mod real;
+pub mod rng;
+pub mod rollout;
+pub mod schedule;
+pub mod squash;
+pub mod stats;
+pub mod system;
+
+pub use error::{Error, Result};
+pub use real::Real;
+pub use system::System;

@@ -1,0 +1,422 @@
+//! Multi-layer perceptrons with batched forward and reverse passes.
+//!
+//! A batch of inputs is a `rows x input_dim` column-major matrix; every layer
+//! is one dense product on faer plus an element-wise bias and activation
+//! pass. The reverse pass takes a cotangent on the output and returns the
+//! gradient with respect to the weights (accumulated) and to the inputs.
+//!
+//! Parameters live in one flat vector so that optimisers, checkpoints and
+//! finite-difference checks see a plain `&[f64]`; layer `l` holds its weight
+//! matrix `W_l` (`in x out`, column-major) followed by its bias `b_l`.
+
+use crate::activation::Activation;
+use crate::{Error, Result};
+use faer::linalg::matmul::matmul;
+use faer::{Accum, MatMut, MatRef, Par};
+use rand::{Rng, RngExt};
+use serde::{Deserialize, Serialize};
+
+/// A fully connected network `sizes[0] -> sizes[1] -> ... -> sizes[L]` with
+/// the same activation on every hidden layer and a linear output layer.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Mlp {
+    sizes: Vec<usize>,
+    activation: Activation,
+    params: Vec<f64>,
+}
+
+/// The hidden activations of one batch, kept for the reverse pass.
+#[derive(Debug, Clone)]
+pub struct MlpTape {
+    capacity: usize,
+    rows: usize,
+    hidden: Vec<Vec<f64>>,
+    output: Vec<f64>,
+}
+
+impl MlpTape {
+    /// Rows of the batch last run forward.
+    pub fn rows(&self) -> usize {
+        self.rows
+    }
+
+    /// The network outputs of the last forward pass, `rows x output_dim`
+    /// column-major.
+    pub fn output(&self) -> &[f64] {
+        &self.output[..self.rows * (self.output.len() / self.capacity)]
+    }
+}
+
+/// Scratch buffers of the reverse pass.
+#[derive(Debug, Clone)]
+pub struct MlpScratch {
+    a: Vec<f64>,
+    b: Vec<f64>,
+}
+
+/// Scratch for single-input evaluation ([`Mlp::forward_one`]).
+#[derive(Debug, Clone)]
+pub struct MlpOneScratch {
+    a: Vec<f64>,
+    b: Vec<f64>,
+}
+
+struct Layer {
+    inputs: usize,
+    outputs: usize,
+    weight: usize,
+    bias: usize,
+}
+
+impl Mlp {
+    /// A network with PyTorch-style initialisation: every weight and bias of a
+    /// layer with `k` inputs uniform in `(-1/sqrt(k), 1/sqrt(k))`.
+    pub fn new<R: Rng + ?Sized>(
+        sizes: &[usize],
+        activation: Activation,
+        rng: &mut R,
+    ) -> Result<Self> {
+        if sizes.len() < 2 {
+            return Err(Error::invalid(
+                "network sizes",
+                "need at least an input and an output size",
+            ));
+        }
+        if let Some(i) = sizes.iter().position(|&s| s == 0) {
+            return Err(Error::invalid(
+                format!("network sizes[{i}]"),
+                "layer sizes must be positive",
+            ));
+        }
+        let mut net = Self {
+            sizes: sizes.to_vec(),
+            activation,
+            params: Vec::new(),
+        };
+        let total = (0..net.num_layers())
+            .map(|l| net.layer(l))
+            .map(|l| l.inputs * l.outputs + l.outputs)
+            .sum();
+        net.params = vec![0.0; total];
+        for l in 0..net.num_layers() {
+            let layer = net.layer(l);
+            let bound = 1.0 / (layer.inputs as f64).sqrt();
+            for p in &mut net.params[layer.weight..layer.bias + layer.outputs] {
+                let u: f64 = rng.random();
+                *p = bound * (2.0 * u - 1.0);
+            }
+        }
+        Ok(net)
+    }
+
+    /// Layer sizes, input first.
+    pub fn sizes(&self) -> &[usize] {
+        &self.sizes
+    }
+
+    /// Hidden-layer activation.
+    pub fn activation(&self) -> Activation {
+        self.activation
+    }
+
+    /// Input dimension.
+    pub fn input_dim(&self) -> usize {
+        self.sizes[0]
+    }
+
+    /// Output dimension.
+    pub fn output_dim(&self) -> usize {
+        *self.sizes.last().expect("sizes has at least two entries")
+    }
+
+    /// Number of parameters.
+    pub fn num_params(&self) -> usize {
+        self.params.len()
+    }
+
+    /// The flat parameter vector.
+    pub fn params(&self) -> &[f64] {
+        &self.params
+    }
+
+    /// The flat parameter vector, mutable (optimisers write here).
+    pub fn params_mut(&mut self) -> &mut [f64] {
+        &mut self.params
+    }
+
+    /// Checks a deserialised network: sizes and parameter count agree, all
+    /// parameters finite.
+    pub fn validate(&self) -> Result<()> {
+        if self.sizes.len() < 2 || self.sizes.contains(&0) {
+            return Err(Error::invalid(
+                "network sizes",
+                "need at least two positive sizes",
+            ));
+        }
+        let expected: usize = (0..self.num_layers())
+            .map(|l| self.layer(l))
+            .map(|l| l.inputs * l.outputs + l.outputs)
+            .sum();
+        Error::check_dim("network parameters", expected, self.params.len())?;
+        if self.params.iter().any(|p| !p.is_finite()) {
+            return Err(Error::NonFinite {
+                what: "network parameters".into(),
+            });
+        }
+        Ok(())
+    }
+
+    fn num_layers(&self) -> usize {
+        self.sizes.len() - 1
+    }
+
+    fn max_width(&self) -> usize {
+        *self.sizes.iter().max().expect("sizes is non-empty")
+    }
+
+    fn layer(&self, l: usize) -> Layer {
+        let mut offset = 0;
+        for k in 0..l {
+            offset += self.sizes[k] * self.sizes[k + 1] + self.sizes[k + 1];
+        }
+        let (inputs, outputs) = (self.sizes[l], self.sizes[l + 1]);
+        Layer {
+            inputs,
+            outputs,
+            weight: offset,
+            bias: offset + inputs * outputs,
+        }
+    }
+
+    fn weight(&self, layer: &Layer) -> MatRef<'_, f64> {
+        MatRef::from_column_major_slice(
+            &self.params[layer.weight..layer.bias],
+            layer.inputs,
+            layer.outputs,
+        )
+    }
+
+    /// A tape for batches of up to `capacity` rows.
+    pub fn new_tape(&self, capacity: usize) -> MlpTape {
+        let hidden = self.sizes[1..self.sizes.len() - 1]
+            .iter()
+            .map(|&w| vec![0.0; capacity * w])
+            .collect();
+        MlpTape {
+            capacity,
+            rows: 0,
+            hidden,
+            output: vec![0.0; capacity * self.output_dim()],
+        }
+    }
+
+    /// Reverse-pass scratch for batches of up to `capacity` rows.
+    pub fn new_scratch(&self, capacity: usize) -> MlpScratch {
+        MlpScratch {
+            a: vec![0.0; capacity * self.max_width()],
+            b: vec![0.0; capacity * self.max_width()],
+        }
+    }
+
+    /// Scratch for [`Mlp::forward_one`].
+    pub fn new_one_scratch(&self) -> MlpOneScratch {
+        MlpOneScratch {
+            a: vec![0.0; self.max_width()],
+            b: vec![0.0; self.max_width()],
+        }
+    }
+
+    /// Runs the batch `x` (`rows x input_dim`) forward, keeping what the
+    /// reverse pass needs in `tape`; the outputs are in [`MlpTape::output`].
+    ///
+    /// # Panics
+    /// If `x` has the wrong width or more rows than the tape's capacity
+    /// (a programming error, not user input).
+    #[track_caller]
+    pub fn forward(&self, x: MatRef<'_, f64>, tape: &mut MlpTape) {
+        let rows = x.nrows();
+        assert_eq!(x.ncols(), self.input_dim(), "input width");
+        assert!(rows <= tape.capacity, "batch larger than tape capacity");
+        tape.rows = rows;
+        let last = self.num_layers() - 1;
+        for l in 0..=last {
+            let layer = self.layer(l);
+            let (done, rest) = tape.hidden.split_at_mut(l.min(last));
+            let input = if l == 0 {
+                x
+            } else {
+                MatRef::from_column_major_slice(
+                    &done[l - 1][..rows * layer.inputs],
+                    rows,
+                    layer.inputs,
+                )
+            };
+            let out: &mut [f64] = if l == last {
+                &mut tape.output
+            } else {
+                &mut rest[0]
+            };
+            let out = &mut out[..rows * layer.outputs];
+            matmul(
+                MatMut::from_column_major_slice_mut(out, rows, layer.outputs),
+                Accum::Replace,
+                input,
+                self.weight(&layer),
+                1.0,
+                Par::Seq,
+            );
+            let bias = &self.params[layer.bias..layer.bias + layer.outputs];
+            for (col, &b) in out.chunks_exact_mut(rows).zip(bias) {
+                if l == last {
+                    col.iter_mut().for_each(|v| *v += b);
+                } else {
+                    let act = self.activation;
+                    col.iter_mut().for_each(|v| *v = act.apply(*v + b));
+                }
+            }
+        }
+    }
+
+    /// Reverse pass of the last [`Mlp::forward`] of `x` recorded in `tape`.
+    ///
+    /// `d_out` (`rows x output_dim`, column-major) is the cotangent of the
+    /// outputs. When `grad` is given, the weight gradient is **added** to it;
+    /// when `d_x` is given (`rows x input_dim`, column-major), the input
+    /// gradient is **written** to it.
+    #[track_caller]
+    pub fn backward(
+        &self,
+        x: MatRef<'_, f64>,
+        tape: &MlpTape,
+        d_out: &[f64],
+        mut grad: Option<&mut [f64]>,
+        d_x: Option<&mut [f64]>,
+        scratch: &mut MlpScratch,
+    ) {
+        let rows = tape.rows;
+        assert_eq!(x.nrows(), rows, "input rows differ from the recorded batch");
+        assert_eq!(
+            d_out.len(),
+            rows * self.output_dim(),
+            "output cotangent size"
+        );
+        if let Some(g) = grad.as_deref() {
+            assert_eq!(g.len(), self.num_params(), "gradient size");
+        }
+        let mut d_x = d_x;
+        let last = self.num_layers() - 1;
+        scratch.a[..d_out.len()].copy_from_slice(d_out);
+        for l in (0..=last).rev() {
+            let layer = self.layer(l);
+            let delta = MatRef::from_column_major_slice(
+                &scratch.a[..rows * layer.outputs],
+                rows,
+                layer.outputs,
+            );
+            let input = if l == 0 {
+                x
+            } else {
+                MatRef::from_column_major_slice(
+                    &tape.hidden[l - 1][..rows * layer.inputs],
+                    rows,
+                    layer.inputs,
+                )
+            };
+            if let Some(g) = grad.as_deref_mut() {
+                let (gw, gb) = g[layer.weight..layer.bias + layer.outputs]
+                    .split_at_mut(layer.inputs * layer.outputs);
+                matmul(
+                    MatMut::from_column_major_slice_mut(gw, layer.inputs, layer.outputs),
+                    Accum::Add,
+                    input.transpose(),
+                    delta,
+                    1.0,
+                    Par::Seq,
+                );
+                for (b, col) in gb
+                    .iter_mut()
+                    .zip(scratch.a[..rows * layer.outputs].chunks_exact(rows))
+                {
+                    *b += col.iter().sum::<f64>();
+                }
+            }
+            if l == 0 {
+                if let Some(dx) = d_x.as_deref_mut() {
+                    assert_eq!(dx.len(), rows * layer.inputs, "input cotangent size");
+                    matmul(
+                        MatMut::from_column_major_slice_mut(dx, rows, layer.inputs),
+                        Accum::Replace,
+                        delta,
+                        self.weight(&layer).transpose(),
+                        1.0,
+                        Par::Seq,
+                    );
+                }
+                break;
+            }
+            let below = &mut scratch.b[..rows * layer.inputs];
+            matmul(
+                MatMut::from_column_major_slice_mut(below, rows, layer.inputs),
+                Accum::Replace,
+                delta,
+                self.weight(&layer).transpose(),
+                1.0,
+                Par::Seq,
+            );
+            let act = self.activation;
+            for (d, &y) in below
+                .iter_mut()
+                .zip(&tape.hidden[l - 1][..rows * layer.inputs])
+            {
+                *d *= act.derivative_from_output(y);
+            }
+            std::mem::swap(&mut scratch.a, &mut scratch.b);
+        }
+    }
+
+    /// Evaluates one input without faer, for low-latency inference.
+    pub fn forward_one(&self, x: &[f64], out: &mut [f64], scratch: &mut MlpOneScratch) {
+        let last = self.num_layers() - 1;
+        scratch.a[..x.len()].copy_from_slice(x);
+        for l in 0..=last {
+            let layer = self.layer(l);
+            let input = &scratch.a[..layer.inputs];
+            let weights = &self.params[layer.weight..layer.bias];
+            let bias = &self.params[layer.bias..layer.bias + layer.outputs];
+            let dst = if l == last {
+                &mut *out
+            } else {
+                &mut scratch.b[..layer.outputs]
+            };
+            for ((o, column), &b) in dst
+                .iter_mut()
+                .zip(weights.chunks_exact(layer.inputs))
+                .zip(bias)
+            {
+                let z = b + dot(input, column);
+                *o = if l == last {
+                    z
+                } else {
+                    self.activation.apply(z)
+                };
+            }
+            std::mem::swap(&mut scratch.a, &mut scratch.b);
+        }
+    }
+}
+
+/// Dot product with four independent accumulators so the compiler can keep
+/// several multiply-adds in flight.
+#[inline]
+fn dot(x: &[f64], y: &[f64]) -> f64 {
+    let mut acc = [0.0; 4];
+    let (xc, xr) = x.as_chunks::<4>();
+    let (yc, yr) = y.as_chunks::<4>();
+    for (a, b) in xc.iter().zip(yc) {
+        for k in 0..4 {
+            acc[k] += a[k] * b[k];
+        }
+    }
+    let tail: f64 = xr.iter().zip(yr).map(|(a, b)| a * b).sum();
+    (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}

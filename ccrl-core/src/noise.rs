@@ -1,0 +1,135 @@
+//! Noise samplers plants use in [`System::sample_noise`](crate::System::sample_noise).
+
+use rand::Rng;
+use rand_distr::{Distribution, StandardNormal};
+
+/// One draw from the standard normal distribution.
+pub fn standard_normal<R: Rng + ?Sized>(rng: &mut R) -> f64 {
+    StandardNormal.sample(rng)
+}
+
+/// One draw from the standard normal truncated to `(low, high)`, by
+/// rejection.
+///
+/// Rejection is exact and, for the wide intervals plants use (the
+/// car-following noise is cut at ±5), almost never repeats. For an interval
+/// holding little probability mass it would loop for long, so callers must
+/// pass `low < high` with a reasonable mass; [`TruncatedNormal::new`] checks it.
+pub fn truncated_standard_normal<R: Rng + ?Sized>(rng: &mut R, low: f64, high: f64) -> f64 {
+    loop {
+        let x = standard_normal(rng);
+        if x > low && x < high {
+            return x;
+        }
+    }
+}
+
+/// A standard normal truncated to `(low, high)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TruncatedNormal {
+    low: f64,
+    high: f64,
+}
+
+impl TruncatedNormal {
+    /// The truncation `(low, high)`; it must hold at least 1% of the mass so
+    /// that rejection sampling stays fast.
+    pub fn new(low: f64, high: f64) -> crate::Result<Self> {
+        let mass = normal_cdf(high) - normal_cdf(low);
+        if low >= high || mass.is_nan() || mass < 0.01 {
+            return Err(crate::Error::invalid(
+                "truncated normal",
+                format!(
+                    "interval ({low}, {high}) must be non-empty and hold at least 1% of the mass"
+                ),
+            ));
+        }
+        Ok(Self { low, high })
+    }
+
+    /// Lower truncation point.
+    pub fn low(&self) -> f64 {
+        self.low
+    }
+
+    /// Upper truncation point.
+    pub fn high(&self) -> f64 {
+        self.high
+    }
+
+    /// One draw.
+    pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R) -> f64 {
+        truncated_standard_normal(rng, self.low, self.high)
+    }
+
+    /// Variance of the truncated distribution (less than 1).
+    pub fn variance(&self) -> f64 {
+        let (a, b) = (self.low, self.high);
+        let z = normal_cdf(b) - normal_cdf(a);
+        let (pa, pb) = (normal_pdf(a), normal_pdf(b));
+        let ta = if a.is_finite() { a * pa } else { 0.0 };
+        let tb = if b.is_finite() { b * pb } else { 0.0 };
+        let mean = (pa - pb) / z;
+        1.0 + (ta - tb) / z - mean * mean
+    }
+}
+
+/// Density of the standard normal.
+pub fn normal_pdf(x: f64) -> f64 {
+    (-0.5 * x * x).exp() / (2.0 * std::f64::consts::PI).sqrt()
+}
+
+/// Distribution function of the standard normal (Φ), relative error below 1.2e-7.
+pub fn normal_cdf(x: f64) -> f64 {
+    0.5 * erfc(-x / std::f64::consts::SQRT_2)
+}
+
+/// Complementary error function by the Chebyshev-fitted exponential form
+/// (relative error below 1.2e-7 everywhere), enough for interval and
+/// variance computations.
+fn erfc(x: f64) -> f64 {
+    let z = x.abs();
+    let t = 1.0 / (1.0 + 0.5 * z);
+    let poly = -z * z - 1.265_512_23
+        + t * (1.000_023_68
+            + t * (0.374_091_96
+                + t * (0.096_784_18
+                    + t * (-0.186_288_06
+                        + t * (0.278_868_07
+                            + t * (-1.135_203_98
+                                + t * (1.488_515_87 + t * (-0.822_152_23 + t * 0.170_872_77))))))));
+    let r = t * poly.exp();
+    if x >= 0.0 {
+        r
+    } else {
+        2.0 - r
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn cdf_matches_known_values() {
+        // Φ(1.959963984540054) = 0.975 and Φ(0) = 0.5, to the fit's accuracy.
+        assert!((normal_cdf(0.0) - 0.5).abs() < 1e-7);
+        assert!((normal_cdf(1.959_963_984_540_054) - 0.975).abs() < 1e-7);
+        assert!((normal_cdf(-3.0) - 0.001_349_898_031_630_095).abs() < 1e-8);
+    }
+
+    #[test]
+    fn truncated_variance_is_below_one_and_tends_to_one() {
+        let narrow = TruncatedNormal::new(-1.0, 1.0).unwrap().variance();
+        // Var of N(0,1) cut to (-1, 1) is 1 - 2 φ(1) / (2Φ(1) - 1) = 0.29112.
+        assert!((narrow - 0.291_125).abs() < 1e-5, "{narrow}");
+        let wide = TruncatedNormal::new(-5.0, 5.0).unwrap().variance();
+        assert!(wide < 1.0 && wide > 0.9999);
+    }
+
+    #[test]
+    fn rejects_empty_interval() {
+        assert!(TruncatedNormal::new(1.0, -1.0).is_err());
+        assert!(TruncatedNormal::new(8.0, 9.0).is_err());
+    }
+}

@@ -1,0 +1,670 @@
+//! Batched rollouts with exact gradients through the dynamics.
+//!
+//! [`Rollout::run`] simulates `M` trajectories of `N` steps under an
+//! [`Actor`], estimates the joint safe probability, the objective
+//! `J_r = mean(sum_{t<N} gamma^t r_t + gamma^N Q(s_N, pi(s_N)))` and the
+//! smoothed cost `J_c = mean(sum_{t<N} sigmoid(eta h(s_{t+1})))`, and
+//! back-propagates them to the actor's parameters with the adjoint
+//! recursion (for `lam_t = dL/ds_t`):
+//!
+//! ```text
+//! g_t   = dl_t/da + lam_{t+1} df/da            what the action at t is worth
+//! lam_t = dl_t/ds + lam_{t+1} df/ds + g_t dpi/ds
+//! grad += g_t dpi/dtheta
+//! ```
+//!
+//! which costs one reverse pass instead of the `O(#params)` per step of the
+//! forward-sensitivity form. It also returns the critic's semi-gradient on
+//! the N-step target at `(s_0, a_0)`.
+//!
+//! Trajectories are processed in fixed-size chunks in parallel; chunk `c`
+//! of iteration `k` draws its initial states and noise from stream
+//! `(seed, Train, k, c)` and chunk results are summed in chunk order, so a
+//! seed gives bit-identical results on any number of threads.
+
+use crate::initial::InitialDistribution;
+use crate::jacobian::JacobianWorkspace;
+use crate::mlp::{MlpScratch, MlpTape};
+use crate::policy::{Actor, Critic};
+use crate::rng::{stream, Purpose};
+use crate::{Error, Result, System};
+use faer::MatRef;
+use rayon::prelude::*;
+
+/// Sizes and constants of a rollout.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RolloutSettings {
+    /// Trajectories `M`.
+    pub trajectories: usize,
+    /// Steps `N` (the chance constraint's horizon).
+    pub horizon: usize,
+    /// Trajectories per parallel chunk.
+    pub chunk_size: usize,
+    /// Discount factor `gamma`.
+    pub gamma: f64,
+    /// Sigmoid sharpness `eta` of the smoothed constraint cost.
+    pub eta: f64,
+}
+
+impl RolloutSettings {
+    /// Checks ranges: positive sizes, `0 < gamma <= 1`, `eta > 0`.
+    pub fn validate(&self) -> Result<()> {
+        for (what, v) in [
+            ("trajectories", self.trajectories),
+            ("horizon", self.horizon),
+            ("chunk_size", self.chunk_size),
+        ] {
+            if v == 0 {
+                return Err(Error::invalid(what, "must be at least 1"));
+            }
+        }
+        if !(self.gamma > 0.0 && self.gamma <= 1.0) {
+            return Err(Error::invalid(
+                "gamma",
+                format!("must lie in (0, 1], got {}", self.gamma),
+            ));
+        }
+        if !(self.eta > 0.0 && self.eta.is_finite()) {
+            return Err(Error::invalid(
+                "eta",
+                format!("must be positive, got {}", self.eta),
+            ));
+        }
+        Ok(())
+    }
+
+    fn chunks(&self) -> usize {
+        self.trajectories.div_ceil(self.chunk_size)
+    }
+}
+
+/// Which actor gradients a rollout computes.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum GradientRequest {
+    /// None: forward simulation and critic gradient only.
+    None,
+    /// The gradient of `reward * J_r + constraint * J_c`, in one reverse pass.
+    Combined {
+        /// Weight of `J_r`.
+        reward: f64,
+        /// Weight of `J_c`.
+        constraint: f64,
+    },
+    /// `grad J_r` and `grad J_c` separately (two reverse passes).
+    Separate,
+}
+
+/// Actor gradients as requested.
+#[derive(Debug, Clone, PartialEq)]
+pub enum ActorGradient {
+    /// Nothing was requested.
+    None,
+    /// The gradient of the requested combination.
+    Combined(Vec<f64>),
+    /// Both gradients.
+    Separate {
+        /// `grad_theta J_r`.
+        reward: Vec<f64>,
+        /// `grad_theta J_c`.
+        constraint: Vec<f64>,
+    },
+}
+
+/// What one rollout measured and computed.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RolloutOutcome {
+    /// Trajectories that stayed safe (`h(s_t) < 0`) for all `t = 1..N`.
+    pub safe_count: usize,
+    /// Per trajectory, whether it stayed safe for all N steps.
+    pub safe: Vec<bool>,
+    /// Estimate of `J_r`.
+    pub reward_objective: f64,
+    /// Estimate of `J_c`.
+    pub constraint_objective: f64,
+    /// Requested actor gradients.
+    pub actor_gradient: ActorGradient,
+    /// Critic loss `mean(0.5 (Q(s_0, a_0) - target)^2)`.
+    pub critic_loss: f64,
+    /// Semi-gradient of the critic loss with respect to the critic's weights
+    /// (the target held fixed).
+    pub critic_gradient: Vec<f64>,
+}
+
+impl RolloutOutcome {
+    /// The estimated joint safe probability `m / M`.
+    pub fn safe_probability(&self) -> f64 {
+        self.safe_count as f64 / self.safe.len() as f64
+    }
+}
+
+/// One head of the reverse pass: the gradient of `alpha J_r + beta J_c`.
+#[derive(Debug, Clone, Copy)]
+struct Head {
+    alpha: f64,
+    beta: f64,
+}
+
+/// The rollout engine for one system, initial distribution and settings.
+pub struct Rollout<'a, S: System> {
+    system: &'a S,
+    initial: &'a InitialDistribution,
+    settings: RolloutSettings,
+}
+
+struct ChunkResult {
+    safe: Vec<bool>,
+    reward_sum: f64,
+    cost_sum: f64,
+    critic_loss_sum: f64,
+    critic_grad: Vec<f64>,
+    head_grads: Vec<Vec<f64>>,
+}
+
+/// Everything one chunk needs, allocated once per worker and reused.
+struct Workspace {
+    cap: usize,
+    n: usize,
+    m: usize,
+    q: usize,
+    states: Vec<f64>,
+    actions: Vec<f64>,
+    noise: Vec<f64>,
+    tapes: Vec<MlpTape>,
+    actor_scratch: MlpScratch,
+    critic_in0: Vec<f64>,
+    critic_in_n: Vec<f64>,
+    critic_tape0: MlpTape,
+    critic_tape_n: MlpTape,
+    critic_scratch: MlpScratch,
+    returns: Vec<f64>,
+    costs: Vec<f64>,
+    safe: Vec<bool>,
+    lam: Vec<Vec<f64>>,
+    g: Vec<Vec<f64>>,
+    dx: Vec<f64>,
+    dq: Vec<f64>,
+    dout: Vec<f64>,
+    jac: JacobianWorkspace,
+    s: Vec<f64>,
+    a: Vec<f64>,
+    next: Vec<f64>,
+    fs: Vec<f64>,
+    fa: Vec<f64>,
+    rs: Vec<f64>,
+    ra: Vec<f64>,
+    hs: Vec<f64>,
+    lam_new: Vec<f64>,
+}
+
+impl Workspace {
+    fn new<S: System>(
+        system: &S,
+        actor: &Actor,
+        critic: &Critic,
+        cap: usize,
+        horizon: usize,
+    ) -> Self {
+        let (n, m, q) = (system.state_dim(), system.action_dim(), system.noise_dim());
+        Self {
+            cap,
+            n,
+            m,
+            q,
+            states: vec![0.0; (horizon + 1) * cap * n],
+            actions: vec![0.0; (horizon + 1) * cap * m],
+            noise: vec![0.0; horizon * cap * q],
+            tapes: (0..=horizon).map(|_| actor.net.new_tape(cap)).collect(),
+            actor_scratch: actor.net.new_scratch(cap),
+            critic_in0: vec![0.0; cap * (n + m)],
+            critic_in_n: vec![0.0; cap * (n + m)],
+            critic_tape0: critic.net.new_tape(cap),
+            critic_tape_n: critic.net.new_tape(cap),
+            critic_scratch: critic.net.new_scratch(cap),
+            returns: vec![0.0; cap],
+            costs: vec![0.0; cap],
+            safe: vec![true; cap],
+            lam: vec![vec![0.0; cap * n]; 2],
+            g: vec![vec![0.0; cap * m]; 2],
+            dx: vec![0.0; cap * n],
+            dq: vec![0.0; cap * (n + m)],
+            dout: vec![0.0; cap],
+            jac: JacobianWorkspace::new(system),
+            s: vec![0.0; n],
+            a: vec![0.0; m],
+            next: vec![0.0; n],
+            fs: vec![0.0; n * n],
+            fa: vec![0.0; n * m],
+            rs: vec![0.0; n],
+            ra: vec![0.0; m],
+            hs: vec![0.0; n],
+            lam_new: vec![0.0; n],
+        }
+    }
+
+    /// Offsets of time step `t` in the state, action and noise blocks.
+    fn state_block(&self, t: usize) -> usize {
+        t * self.cap * self.n
+    }
+    fn action_block(&self, t: usize) -> usize {
+        t * self.cap * self.m
+    }
+    fn noise_block(&self, t: usize) -> usize {
+        t * self.cap * self.q
+    }
+}
+
+fn sigmoid(x: f64) -> f64 {
+    1.0 / (1.0 + (-x).exp())
+}
+
+/// Copies row `i` of a column-major `rows x cols` block into `out`.
+#[inline]
+fn gather(block: &[f64], rows: usize, i: usize, out: &mut [f64]) {
+    for (j, o) in out.iter_mut().enumerate() {
+        *o = block[i + j * rows];
+    }
+}
+
+/// Writes `row` into row `i` of a column-major `rows x cols` block.
+#[inline]
+fn scatter(block: &mut [f64], rows: usize, i: usize, row: &[f64]) {
+    for (j, v) in row.iter().enumerate() {
+        block[i + j * rows] = *v;
+    }
+}
+
+impl<'a, S: System> Rollout<'a, S> {
+    /// An engine; fails when the settings or the initial distribution do not
+    /// fit the system.
+    pub fn new(
+        system: &'a S,
+        initial: &'a InitialDistribution,
+        settings: RolloutSettings,
+    ) -> Result<Self> {
+        settings.validate()?;
+        initial.validate(system.state_dim())?;
+        Ok(Self {
+            system,
+            initial,
+            settings,
+        })
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &RolloutSettings {
+        &self.settings
+    }
+
+    /// Runs iteration `iteration` of seed `seed`: simulates, estimates, and
+    /// computes the requested gradients.
+    pub fn run(
+        &self,
+        actor: &Actor,
+        critic: &Critic,
+        seed: u64,
+        iteration: u64,
+        request: GradientRequest,
+    ) -> Result<RolloutOutcome> {
+        let (n, m) = (self.system.state_dim(), self.system.action_dim());
+        Error::check_dim("actor input", n, actor.net.input_dim())?;
+        Error::check_dim("actor output", m, actor.net.output_dim())?;
+        Error::check_dim("critic input", n + m, critic.net.input_dim())?;
+        Error::check_dim("critic output", 1, critic.net.output_dim())?;
+        let heads: Vec<Head> = match request {
+            GradientRequest::None => vec![],
+            GradientRequest::Combined { reward, constraint } => vec![Head {
+                alpha: reward,
+                beta: constraint,
+            }],
+            GradientRequest::Separate => vec![
+                Head {
+                    alpha: 1.0,
+                    beta: 0.0,
+                },
+                Head {
+                    alpha: 0.0,
+                    beta: 1.0,
+                },
+            ],
+        };
+        let settings = &self.settings;
+        let results: Vec<ChunkResult> = (0..settings.chunks())
+            .into_par_iter()
+            .map_init(
+                || {
+                    Workspace::new(
+                        self.system,
+                        actor,
+                        critic,
+                        settings.chunk_size,
+                        settings.horizon,
+                    )
+                },
+                |ws, c| self.chunk(ws, actor, critic, seed, iteration, c, &heads),
+            )
+            .collect();
+
+        let total = settings.trajectories as f64;
+        let mut safe = Vec::with_capacity(settings.trajectories);
+        let (mut reward_sum, mut cost_sum, mut loss_sum) = (0.0, 0.0, 0.0);
+        let mut critic_gradient = vec![0.0; critic.net.num_params()];
+        let mut head_grads = vec![vec![0.0; actor.net.num_params()]; heads.len()];
+        for r in &results {
+            safe.extend_from_slice(&r.safe);
+            reward_sum += r.reward_sum;
+            cost_sum += r.cost_sum;
+            loss_sum += r.critic_loss_sum;
+            add_into(&mut critic_gradient, &r.critic_grad);
+            for (acc, g) in head_grads.iter_mut().zip(&r.head_grads) {
+                add_into(acc, g);
+            }
+        }
+        let actor_gradient = match request {
+            GradientRequest::None => ActorGradient::None,
+            GradientRequest::Combined { .. } => {
+                ActorGradient::Combined(head_grads.pop().expect("one head"))
+            }
+            GradientRequest::Separate => {
+                let constraint = head_grads.pop().expect("two heads");
+                let reward = head_grads.pop().expect("two heads");
+                ActorGradient::Separate { reward, constraint }
+            }
+        };
+        Ok(RolloutOutcome {
+            safe_count: safe.iter().filter(|s| **s).count(),
+            safe,
+            reward_objective: reward_sum / total,
+            constraint_objective: cost_sum / total,
+            actor_gradient,
+            critic_loss: loss_sum / total,
+            critic_gradient,
+        })
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn chunk(
+        &self,
+        ws: &mut Workspace,
+        actor: &Actor,
+        critic: &Critic,
+        seed: u64,
+        iteration: u64,
+        c: usize,
+        heads: &[Head],
+    ) -> ChunkResult {
+        let sys = self.system;
+        let st = &self.settings;
+        let (n, m, q, big_n) = (ws.n, ws.m, ws.q, st.horizon);
+        let first = c * st.chunk_size;
+        let rows = st.chunk_size.min(st.trajectories - first);
+        let inv_m = 1.0 / st.trajectories as f64;
+
+        // Draw everything random first, in a fixed order.
+        let mut rng = stream(seed, Purpose::Train, iteration, c as u64);
+        for i in 0..rows {
+            self.initial.sample(&mut rng, &mut ws.s);
+            scatter(&mut ws.states[..rows * n], rows, i, &ws.s);
+        }
+        for t in 0..big_n {
+            let off = ws.noise_block(t);
+            for i in 0..rows {
+                sys.sample_noise(&mut rng, &mut ws.noise[off + i * q..off + (i + 1) * q]);
+            }
+        }
+
+        // Forward simulation.
+        ws.returns[..rows].fill(0.0);
+        ws.costs[..rows].fill(0.0);
+        ws.safe[..rows].fill(true);
+        for t in 0..=big_n {
+            let discount = st.gamma.powi(t as i32);
+            let so = ws.state_block(t);
+            let ao = ws.action_block(t);
+            let x = MatRef::from_column_major_slice(&ws.states[so..so + rows * n], rows, n);
+            actor.net.forward(x, &mut ws.tapes[t]);
+            actor.squash_outputs(&ws.tapes[t], &mut ws.actions[ao..ao + rows * m]);
+            if t == big_n {
+                break;
+            }
+            let no = ws.noise_block(t);
+            let so_next = ws.state_block(t + 1);
+            for i in 0..rows {
+                gather(&ws.states[so..so + rows * n], rows, i, &mut ws.s);
+                gather(&ws.actions[ao..ao + rows * m], rows, i, &mut ws.a);
+                let xi = &ws.noise[no + i * q..no + (i + 1) * q];
+                sys.step(&ws.s, &ws.a, xi, &mut ws.next);
+                ws.returns[i] += discount * sys.reward(&ws.s[..], &ws.a[..]);
+                let h = sys.constraint(&ws.next[..]);
+                ws.safe[i] &= h < 0.0;
+                ws.costs[i] += sigmoid(st.eta * h);
+                scatter(
+                    &mut ws.states[so_next..so_next + rows * n],
+                    rows,
+                    i,
+                    &ws.next,
+                );
+            }
+        }
+        let discount_n = st.gamma.powi(big_n as i32);
+
+        // Critic at (s_0, a_0) and (s_N, a_N).
+        let ao_n = ws.action_block(big_n);
+        let so_n = ws.state_block(big_n);
+        concat_columns(
+            &ws.states[..rows * n],
+            &ws.actions[..rows * m],
+            &mut ws.critic_in0[..rows * (n + m)],
+        );
+        concat_columns(
+            &ws.states[so_n..so_n + rows * n],
+            &ws.actions[ao_n..ao_n + rows * m],
+            &mut ws.critic_in_n[..rows * (n + m)],
+        );
+        let in0 = MatRef::from_column_major_slice(&ws.critic_in0[..rows * (n + m)], rows, n + m);
+        let in_n = MatRef::from_column_major_slice(&ws.critic_in_n[..rows * (n + m)], rows, n + m);
+        critic.net.forward(in0, &mut ws.critic_tape0);
+        critic.net.forward(in_n, &mut ws.critic_tape_n);
+
+        let mut reward_sum = 0.0;
+        let mut critic_loss_sum = 0.0;
+        for i in 0..rows {
+            let target = ws.returns[i] + discount_n * ws.critic_tape_n.output()[i];
+            let err = ws.critic_tape0.output()[i] - target;
+            reward_sum += target;
+            critic_loss_sum += 0.5 * err * err;
+            ws.dout[i] = err * inv_m;
+        }
+        let mut critic_grad = vec![0.0; critic.net.num_params()];
+        critic.net.backward(
+            in0,
+            &ws.critic_tape0,
+            &ws.dout[..rows],
+            Some(&mut critic_grad),
+            None,
+            &mut ws.critic_scratch,
+        );
+        let cost_sum = ws.costs[..rows].iter().sum();
+
+        let head_grads = if heads.is_empty() {
+            Vec::new()
+        } else {
+            self.reverse(ws, actor, critic, rows, discount_n, heads)
+        };
+
+        ChunkResult {
+            safe: ws.safe[..rows].to_vec(),
+            reward_sum,
+            cost_sum,
+            critic_loss_sum,
+            critic_grad,
+            head_grads,
+        }
+    }
+
+    /// The adjoint pass for every head over one chunk.
+    fn reverse(
+        &self,
+        ws: &mut Workspace,
+        actor: &Actor,
+        critic: &Critic,
+        rows: usize,
+        discount_n: f64,
+        heads: &[Head],
+    ) -> Vec<Vec<f64>> {
+        let sys = self.system;
+        let st = &self.settings;
+        let (n, m, q, big_n) = (ws.n, ws.m, ws.q, st.horizon);
+        let inv_m = 1.0 / st.trajectories as f64;
+        let eta = st.eta;
+        let mut grads = vec![vec![0.0; actor.net.num_params()]; heads.len()];
+        let needs_reward = heads.iter().any(|h| h.alpha != 0.0);
+        let needs_cost = heads.iter().any(|h| h.beta != 0.0);
+
+        // Terminal state: critic term and the cost of s_N.
+        let in_n = MatRef::from_column_major_slice(&ws.critic_in_n[..rows * (n + m)], rows, n + m);
+        let so_n = ws.state_block(big_n);
+        for (k, head) in heads.iter().enumerate() {
+            if head.alpha != 0.0 {
+                ws.dout[..rows].fill(head.alpha * discount_n * inv_m);
+                critic.net.backward(
+                    in_n,
+                    &ws.critic_tape_n,
+                    &ws.dout[..rows],
+                    None,
+                    Some(&mut ws.dq[..rows * (n + m)]),
+                    &mut ws.critic_scratch,
+                );
+                ws.lam[k][..rows * n].copy_from_slice(&ws.dq[..rows * n]);
+                ws.g[k][..rows * m].copy_from_slice(&ws.dq[rows * n..rows * (n + m)]);
+            } else {
+                ws.lam[k][..rows * n].fill(0.0);
+                ws.g[k][..rows * m].fill(0.0);
+            }
+        }
+        if needs_cost {
+            for i in 0..rows {
+                gather(&ws.states[so_n..so_n + rows * n], rows, i, &mut ws.s);
+                let h = ws.jac.constraint(sys, &ws.s, &mut ws.hs);
+                let sg = sigmoid(eta * h);
+                let w = sg * (1.0 - sg) * eta * inv_m;
+                for (k, head) in heads.iter().enumerate() {
+                    for j in 0..n {
+                        ws.lam[k][i + j * rows] += head.beta * w * ws.hs[j];
+                    }
+                }
+            }
+        }
+        self.actor_vjp(ws, actor, big_n, rows, &mut grads);
+
+        for t in (0..big_n).rev() {
+            let discount = st.gamma.powi(t as i32);
+            let so = ws.state_block(t);
+            let ao = ws.action_block(t);
+            let no = ws.noise_block(t);
+            for i in 0..rows {
+                gather(&ws.states[so..so + rows * n], rows, i, &mut ws.s);
+                gather(&ws.actions[ao..ao + rows * m], rows, i, &mut ws.a);
+                let xi = &ws.noise[no + i * q..no + (i + 1) * q];
+                ws.jac
+                    .dynamics(sys, &ws.s, &ws.a, xi, &mut ws.next, &mut ws.fs, &mut ws.fa);
+                if needs_reward {
+                    ws.jac.reward(sys, &ws.s, &ws.a, &mut ws.rs, &mut ws.ra);
+                }
+                let cost_w = if needs_cost && t >= 1 {
+                    let h = ws.jac.constraint(sys, &ws.s, &mut ws.hs);
+                    let sg = sigmoid(eta * h);
+                    sg * (1.0 - sg) * eta * inv_m
+                } else {
+                    0.0
+                };
+                for (k, head) in heads.iter().enumerate() {
+                    let lam = &mut ws.lam[k];
+                    let rw = head.alpha * discount * inv_m;
+                    for kk in 0..m {
+                        let mut v = if head.alpha != 0.0 {
+                            rw * ws.ra[kk]
+                        } else {
+                            0.0
+                        };
+                        for j in 0..n {
+                            v += lam[i + j * rows] * ws.fa[j * m + kk];
+                        }
+                        ws.g[k][i + kk * rows] = v;
+                    }
+                    for j in 0..n {
+                        let mut v = if head.alpha != 0.0 {
+                            rw * ws.rs[j]
+                        } else {
+                            0.0
+                        };
+                        for l in 0..n {
+                            v += lam[i + l * rows] * ws.fs[l * n + j];
+                        }
+                        if cost_w != 0.0 {
+                            v += head.beta * cost_w * ws.hs[j];
+                        }
+                        ws.lam_new[j] = v;
+                    }
+                    for j in 0..n {
+                        lam[i + j * rows] = ws.lam_new[j];
+                    }
+                }
+            }
+            self.actor_vjp(ws, actor, t, rows, &mut grads);
+        }
+        grads
+    }
+
+    /// For every head: pulls the action cotangent `g` at step `t` through
+    /// the squash and the actor, adding the weight gradient to `grads[k]`
+    /// and `g dpi/ds` to `lam[k]`.
+    fn actor_vjp(
+        &self,
+        ws: &mut Workspace,
+        actor: &Actor,
+        t: usize,
+        rows: usize,
+        grads: &mut [Vec<f64>],
+    ) {
+        let (n, m) = (ws.n, ws.m);
+        let so = ws.state_block(t);
+        let ao = ws.action_block(t);
+        let x = MatRef::from_column_major_slice(&ws.states[so..so + rows * n], rows, n);
+        let squash = actor.squash();
+        for (k, grad) in grads.iter_mut().enumerate() {
+            let g = &mut ws.g[k][..rows * m];
+            for (kk, (gc, ac)) in g
+                .chunks_exact_mut(rows)
+                .zip(ws.actions[ao..ao + rows * m].chunks_exact(rows))
+                .enumerate()
+            {
+                for (gv, av) in gc.iter_mut().zip(ac) {
+                    *gv *= squash.derivative_from_output(kk, *av);
+                }
+            }
+            actor.net.backward(
+                x,
+                &ws.tapes[t],
+                g,
+                Some(grad),
+                Some(&mut ws.dx[..rows * n]),
+                &mut ws.actor_scratch,
+            );
+            for (l, d) in ws.lam[k][..rows * n].iter_mut().zip(&ws.dx[..rows * n]) {
+                *l += d;
+            }
+        }
+    }
+}
+
+/// `[a | b]` for column-major blocks with the same row count.
+fn concat_columns(a: &[f64], b: &[f64], out: &mut [f64]) {
+    out[..a.len()].copy_from_slice(a);
+    out[a.len()..a.len() + b.len()].copy_from_slice(b);
+}
+
+fn add_into(acc: &mut [f64], x: &[f64]) {
+    for (a, b) in acc.iter_mut().zip(x) {
+        *a += b;
+    }
+}

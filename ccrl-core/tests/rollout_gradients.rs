@@ -1,0 +1,186 @@
+//! The whole-rollout gradients of `J_r` and `J_c` against finite
+//! differences, on a nonlinear plant defined here, and thread-count
+//! determinism.
+
+use ccrl_core::activation::Activation;
+use ccrl_core::bounds::ActionBounds;
+use ccrl_core::initial::InitialDistribution;
+use ccrl_core::mlp::Mlp;
+use ccrl_core::noise::standard_normal;
+use ccrl_core::policy::{Actor, Critic};
+use ccrl_core::rng::{stream, Purpose};
+use ccrl_core::rollout::{ActorGradient, GradientRequest, Rollout, RolloutSettings};
+use ccrl_core::{Real, System};
+use proptest::prelude::*;
+use rand::{Rng, RngExt};
+
+/// A nonlinear two-state plant: a damped oscillator with a sine spring,
+/// a reward coupling state and action, and a curved constraint.
+struct Wobbly {
+    bounds: ActionBounds,
+}
+
+impl System for Wobbly {
+    fn state_dim(&self) -> usize {
+        2
+    }
+    fn action_dim(&self) -> usize {
+        1
+    }
+    fn noise_dim(&self) -> usize {
+        2
+    }
+    fn action_bounds(&self) -> &ActionBounds {
+        &self.bounds
+    }
+    fn step<D: Real>(&self, s: &[D], a: &[D], xi: &[D], next: &mut [D]) {
+        next[0] = s[0] + s[1] * 0.1 + xi[0] * 0.02;
+        next[1] = s[1] * 0.97 - s[0].sin() * 0.1 + a[0] * s[0].cos() * 0.1 + xi[1] * 0.05;
+    }
+    fn reward<D: Real>(&self, s: &[D], a: &[D]) -> D {
+        -(s[0] * s[0]) - (a[0] * s[1]) * 0.1 + s[1].tanh()
+    }
+    fn constraint<D: Real>(&self, s: &[D]) -> D {
+        s[0] * s[0] + s[1] * 0.5 - 0.8
+    }
+    fn sample_noise<R: Rng + ?Sized>(&self, rng: &mut R, xi: &mut [f64]) {
+        for x in xi {
+            *x = standard_normal(rng);
+        }
+    }
+}
+
+fn setup(seed: u64, activation: Activation) -> (Wobbly, InitialDistribution, Actor, Critic) {
+    let sys = Wobbly {
+        bounds: ActionBounds::new(vec![-2.0], vec![1.5]).unwrap(),
+    };
+    let init = InitialDistribution::UniformBox {
+        low: vec![-0.5, -0.5],
+        high: vec![0.5, 0.5],
+    };
+    let mut rng = stream(seed, Purpose::Init, 0, 0);
+    let actor = Actor::new(
+        Mlp::new(&[2, 8, 8, 1], activation, &mut rng).unwrap(),
+        sys.bounds.clone(),
+    )
+    .unwrap();
+    let critic = Critic::new(Mlp::new(&[3, 8, 1], activation, &mut rng).unwrap(), 2, 1).unwrap();
+    (sys, init, actor, critic)
+}
+
+fn settings() -> RolloutSettings {
+    RolloutSettings {
+        trajectories: 13,
+        horizon: 15,
+        chunk_size: 4,
+        gamma: 0.95,
+        eta: 3.0,
+    }
+}
+
+fn objectives(
+    sys: &Wobbly,
+    init: &InitialDistribution,
+    actor: &Actor,
+    critic: &Critic,
+) -> (f64, f64) {
+    let r = Rollout::new(sys, init, settings()).unwrap();
+    let out = r.run(actor, critic, 11, 4, GradientRequest::None).unwrap();
+    (out.reward_objective, out.constraint_objective)
+}
+
+fn check(seed: u64, activation: Activation, tol: f64) {
+    let (sys, init, actor, critic) = setup(seed, activation);
+    let rollout = Rollout::new(&sys, &init, settings()).unwrap();
+    let out = rollout
+        .run(&actor, &critic, 11, 4, GradientRequest::Separate)
+        .unwrap();
+    let ActorGradient::Separate { reward, constraint } = out.actor_gradient else {
+        panic!("asked for separate gradients")
+    };
+    let combined = rollout
+        .run(
+            &actor,
+            &critic,
+            11,
+            4,
+            GradientRequest::Combined {
+                reward: 0.7,
+                constraint: -2.0,
+            },
+        )
+        .unwrap();
+    let ActorGradient::Combined(comb) = combined.actor_gradient else {
+        panic!("asked for a combined gradient")
+    };
+    for ((c, r), k) in comb.iter().zip(&reward).zip(&constraint) {
+        assert!((c - (0.7 * r - 2.0 * k)).abs() < 1e-12 * (1.0 + c.abs()));
+    }
+
+    let mut rng = stream(seed, Purpose::Other, 1, 0);
+    for _ in 0..3 {
+        let dir: Vec<f64> = (0..actor.net.num_params())
+            .map(|_| 2.0 * rng.random::<f64>() - 1.0)
+            .collect();
+        let h = 1e-5;
+        let shifted = |sign: f64| {
+            let mut a = actor.clone();
+            for (p, d) in a.net.params_mut().iter_mut().zip(&dir) {
+                *p += sign * h * d;
+            }
+            objectives(&sys, &init, &a, &critic)
+        };
+        let (rp, cp) = shifted(1.0);
+        let (rn, cn) = shifted(-1.0);
+        let fd_r = (rp - rn) / (2.0 * h);
+        let fd_c = (cp - cn) / (2.0 * h);
+        let an_r: f64 = reward.iter().zip(&dir).map(|(g, d)| g * d).sum();
+        let an_c: f64 = constraint.iter().zip(&dir).map(|(g, d)| g * d).sum();
+        assert!(
+            (fd_r - an_r).abs() <= tol * (1.0 + fd_r.abs()),
+            "J_r: fd {fd_r} vs adjoint {an_r}"
+        );
+        assert!(
+            (fd_c - an_c).abs() <= tol * (1.0 + fd_c.abs()),
+            "J_c: fd {fd_c} vs adjoint {an_c}"
+        );
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(12))]
+
+    /// Smooth networks: the adjoint gradient equals the derivative of the
+    /// fixed-noise objective to finite-difference accuracy.
+    #[test]
+    fn rollout_gradients_match_finite_differences_tanh(seed in any::<u64>()) {
+        check(seed, Activation::Tanh, 1e-6);
+    }
+
+    /// ReLU networks: same property; the tolerance allows for the rare kink
+    /// crossed inside the finite-difference step.
+    #[test]
+    fn rollout_gradients_match_finite_differences_relu(seed in any::<u64>()) {
+        check(seed, Activation::Relu, 1e-4);
+    }
+}
+
+#[test]
+fn one_and_two_threads_give_identical_results() {
+    let (sys, init, actor, critic) = setup(3, Activation::Relu);
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .unwrap();
+        pool.install(|| {
+            Rollout::new(&sys, &init, settings())
+                .unwrap()
+                .run(&actor, &critic, 5, 2, GradientRequest::Separate)
+                .unwrap()
+        })
+    };
+    let (one, two) = (run(1), run(2));
+    assert_eq!(one, two);
+    assert_eq!(one.safe.len(), 13);
+}
