@@ -14,81 +14,37 @@ use std::hint::black_box;
 
 fn nets(sys: &CarFollowing) -> (Actor, Critic) {
     let mut rng = stream(0, Purpose::Init, 0, 0);
-    let actor = Actor::new(
-        Mlp::new(&[3, 64, 64, 1], Activation::Relu, &mut rng).unwrap(),
-        sys.action_bounds().clone(),
-    )
-    .unwrap();
-    let critic = Critic::new(
-        Mlp::new(&[4, 64, 64, 1], Activation::Relu, &mut rng).unwrap(),
-        3,
-        1,
-    )
-    .unwrap();
+    let actor = Actor::new(Mlp::new(&[3, 64, 64, 1], Activation::Relu, &mut rng).unwrap(), sys.action_bounds().clone())
+        .unwrap();
+    let critic = Critic::new(Mlp::new(&[4, 64, 64, 1], Activation::Relu, &mut rng).unwrap(), 3, 1).unwrap();
     (actor, critic)
 }
 
 fn rollout(c: &mut Criterion) {
     let sys = CarFollowing::paper();
-    let init = InitialDistribution::UniformBox {
-        low: vec![4.0, 5.0, 5.0],
-        high: vec![6.0, 7.0, 7.0],
-    };
+    let init = InitialDistribution::UniformBox { low: vec![4.0, 5.0, 5.0], high: vec![6.0, 7.0, 7.0] };
     let (actor, critic) = nets(&sys);
-    let chunk = std::env::var("CCRL_BENCH_CHUNK")
-        .ok()
-        .and_then(|s| s.parse().ok())
-        .unwrap_or(256);
-    let settings = RolloutSettings {
-        trajectories: 8192,
-        horizon: 80,
-        chunk_size: chunk,
-        gamma: 0.98,
-        eta: 10.0,
-    };
-    let engine = Rollout::new(&sys, &init, settings).unwrap();
+    let chunk = std::env::var("CCRL_BENCH_CHUNK").ok().and_then(|s| s.parse().ok()).unwrap_or(256);
+    let settings = RolloutSettings { trajectories: 8192, horizon: 80, chunk_size: chunk, gamma: 0.98, eta: 10.0 };
+    let mut engine = Rollout::new(&sys, &init, settings).unwrap();
     let mut group = c.benchmark_group("rollout_m8192_n80");
     group.sample_size(10);
     for threads in [1usize, 2] {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         group.bench_function(format!("combined_gradient_{threads}_threads"), |b| {
             b.iter(|| {
                 pool.install(|| {
                     engine
-                        .run(
-                            &actor,
-                            &critic,
-                            1,
-                            0,
-                            GradientRequest::Combined {
-                                reward: 1.0,
-                                constraint: -0.5,
-                            },
-                        )
+                        .run(&actor, &critic, 1, 0, GradientRequest::Combined { reward: 1.0, constraint: -0.5 })
                         .unwrap()
                 })
             })
         });
         group.bench_function(format!("separate_gradients_{threads}_threads"), |b| {
-            b.iter(|| {
-                pool.install(|| {
-                    engine
-                        .run(&actor, &critic, 1, 0, GradientRequest::Separate)
-                        .unwrap()
-                })
-            })
+            b.iter(|| pool.install(|| engine.run(&actor, &critic, 1, 0, GradientRequest::Separate).unwrap()))
         });
         group.bench_function(format!("forward_only_{threads}_threads"), |b| {
-            b.iter(|| {
-                pool.install(|| {
-                    engine
-                        .run(&actor, &critic, 1, 0, GradientRequest::None)
-                        .unwrap()
-                })
-            })
+            b.iter(|| pool.install(|| engine.run(&actor, &critic, 1, 0, GradientRequest::None).unwrap()))
         });
     }
     group.finish();

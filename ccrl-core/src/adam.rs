@@ -23,14 +23,7 @@ impl Adam {
 
     /// Adam with chosen constants.
     pub fn with_constants(n: usize, beta1: f64, beta2: f64, epsilon: f64) -> Self {
-        Self {
-            beta1,
-            beta2,
-            epsilon,
-            step: 0,
-            m: vec![0.0; n],
-            v: vec![0.0; n],
-        }
+        Self { beta1, beta2, epsilon, step: 0, m: vec![0.0; n], v: vec![0.0; n] }
     }
 
     /// Steps taken so far.
@@ -51,12 +44,7 @@ impl Adam {
         let c1 = 1.0 - self.beta1.powi(t);
         let c2 = 1.0 - self.beta2.powi(t);
         let (b1, b2, eps) = (self.beta1, self.beta2, self.epsilon);
-        for (((p, g), m), v) in params
-            .iter_mut()
-            .zip(grad)
-            .zip(&mut self.m)
-            .zip(&mut self.v)
-        {
+        for (((p, g), m), v) in params.iter_mut().zip(grad).zip(&mut self.m).zip(&mut self.v) {
             *m = b1 * *m + (1.0 - b1) * g;
             *v = b2 * *v + (1.0 - b2) * g * g;
             *p -= lr * (*m / c1) / ((*v / c2).sqrt() + eps);
@@ -73,10 +61,7 @@ mod tests {
         let mut adam = Adam::new(2);
         let mut p = [1.0, -1.0];
         adam.descend(&mut p, &[3.0, -0.5], 0.1);
-        assert!(
-            (p[0] - 0.9).abs() < 1e-6 && (p[1] + 0.9).abs() < 1e-6,
-            "{p:?}"
-        );
+        assert!((p[0] - 0.9).abs() < 1e-6 && (p[1] + 0.9).abs() < 1e-6, "{p:?}");
     }
 
     #[test]

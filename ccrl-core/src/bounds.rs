@@ -15,10 +15,7 @@ impl ActionBounds {
     pub fn new(low: Vec<f64>, high: Vec<f64>) -> Result<Self> {
         Error::check_dim("action bounds: high", low.len(), high.len())?;
         if low.is_empty() {
-            return Err(Error::invalid(
-                "action bounds",
-                "at least one action is needed",
-            ));
+            return Err(Error::invalid("action bounds", "at least one action is needed"));
         }
         for (i, (l, h)) in low.iter().zip(&high).enumerate() {
             if !(l.is_finite() && h.is_finite() && l < h) {
@@ -48,9 +45,6 @@ impl ActionBounds {
 
     /// Whether `a` lies inside the closed box.
     pub fn contains(&self, a: &[f64]) -> bool {
-        a.len() == self.dim()
-            && a.iter()
-                .zip(self.low.iter().zip(&self.high))
-                .all(|(x, (l, h))| *x >= *l && *x <= *h)
+        a.len() == self.dim() && a.iter().zip(self.low.iter().zip(&self.high)).all(|(x, (l, h))| *x >= *l && *x <= *h)
     }
 }

@@ -34,10 +34,7 @@ pub enum Error {
 impl Error {
     /// Shorthand for an [`Error::Invalid`].
     pub fn invalid(what: impl Into<String>, message: impl Into<String>) -> Self {
-        Error::Invalid {
-            what: what.into(),
-            message: message.into(),
-        }
+        Error::Invalid { what: what.into(), message: message.into() }
     }
 
     /// Shorthand for an [`Error::Dimension`], or `Ok` when the sizes agree.
@@ -45,11 +42,7 @@ impl Error {
         if expected == got {
             Ok(())
         } else {
-            Err(Error::Dimension {
-                what: what.into(),
-                expected,
-                got,
-            })
+            Err(Error::Dimension { what: what.into(), expected, got })
         }
     }
 }

@@ -78,10 +78,7 @@ pub fn simulate<S: System, P: Policy>(
     Error::check_dim("policy action dimension", m, policy.action_dim())?;
     initial.validate(n)?;
     if settings.trajectories == 0 || settings.chunk_size == 0 {
-        return Err(Error::invalid(
-            "evaluation",
-            "trajectories and chunk size must be at least 1",
-        ));
+        return Err(Error::invalid("evaluation", "trajectories and chunk size must be at least 1"));
     }
     let cap = settings.chunk_size;
     let chunks = settings.trajectories.div_ceil(cap);
@@ -103,13 +100,7 @@ pub fn simulate<S: System, P: Policy>(
                 let first = c * cap;
                 let rows = cap.min(settings.trajectories - first);
                 let mut rng = stream(settings.seed, purpose, 0, c as u64);
-                let mut out = vec![
-                    TrajectoryOutcome {
-                        safe: true,
-                        discounted_return: 0.0
-                    };
-                    rows
-                ];
+                let mut out = vec![TrajectoryOutcome { safe: true, discounted_return: 0.0 }; rows];
                 for i in 0..rows {
                     initial.sample(&mut rng, s);
                     for j in 0..n {
@@ -155,13 +146,7 @@ pub fn estimate_safety<S: System, P: Policy>(
     chunk_size: usize,
     seed: u64,
 ) -> Result<SafetyEstimate> {
-    let settings = SimulationSettings {
-        trajectories,
-        steps: horizon,
-        chunk_size,
-        gamma: 1.0,
-        seed,
-    };
+    let settings = SimulationSettings { trajectories, steps: horizon, chunk_size, gamma: 1.0, seed };
     let outcomes = simulate(system, policy, initial, &settings, Purpose::EvalSafety)?;
     let safe = outcomes.iter().filter(|o| o.safe).count() as u64;
     let total = outcomes.len() as u64;
@@ -184,20 +169,9 @@ pub fn estimate_reward<S: System, P: Policy>(
     let outcomes = simulate(system, policy, initial, settings, Purpose::EvalReward)?;
     let k = outcomes.len() as f64;
     let mean = outcomes.iter().map(|o| o.discounted_return).sum::<f64>() / k;
-    let var = outcomes
-        .iter()
-        .map(|o| (o.discounted_return - mean).powi(2))
-        .sum::<f64>()
-        / (k - 1.0).max(1.0);
+    let var = outcomes.iter().map(|o| (o.discounted_return - mean).powi(2)).sum::<f64>() / (k - 1.0).max(1.0);
     if !mean.is_finite() {
-        return Err(Error::NonFinite {
-            what: "evaluated discounted reward".into(),
-        });
+        return Err(Error::NonFinite { what: "evaluated discounted reward".into() });
     }
-    Ok(RewardEstimate {
-        trajectories: outcomes.len() as u64,
-        steps: settings.steps,
-        mean,
-        std_error: (var / k).sqrt(),
-    })
+    Ok(RewardEstimate { trajectories: outcomes.len() as u64, steps: settings.steps, mean, std_error: (var / k).sqrt() })
 }

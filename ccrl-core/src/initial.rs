@@ -37,10 +37,7 @@ impl InitialDistribution {
         let finite = |what: &str, v: &[f64]| -> Result<()> {
             Error::check_dim(format!("initial distribution: {what}"), state_dim, v.len())?;
             if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-                return Err(Error::invalid(
-                    format!("initial distribution: {what}[{i}]"),
-                    "must be finite",
-                ));
+                return Err(Error::invalid(format!("initial distribution: {what}[{i}]"), "must be finite"));
             }
             Ok(())
         };
@@ -61,10 +58,7 @@ impl InitialDistribution {
                 finite("mean", mean)?;
                 finite("std", std)?;
                 if let Some(i) = std.iter().position(|s| *s < 0.0) {
-                    return Err(Error::invalid(
-                        format!("initial distribution: std[{i}]"),
-                        "must be non-negative",
-                    ));
+                    return Err(Error::invalid(format!("initial distribution: std[{i}]"), "must be non-negative"));
                 }
                 Ok(())
             }
@@ -106,10 +100,7 @@ mod tests {
 
     #[test]
     fn uniform_box_stays_inside() {
-        let d = InitialDistribution::UniformBox {
-            low: vec![0.0, 5.0],
-            high: vec![1.0, 5.0],
-        };
+        let d = InitialDistribution::UniformBox { low: vec![0.0, 5.0], high: vec![1.0, 5.0] };
         d.validate(2).unwrap();
         let mut rng = stream(0, Purpose::Other, 0, 0);
         let mut s = [0.0; 2];
@@ -121,16 +112,10 @@ mod tests {
 
     #[test]
     fn validation_names_the_field() {
-        let d = InitialDistribution::UniformBox {
-            low: vec![1.0],
-            high: vec![0.0],
-        };
+        let d = InitialDistribution::UniformBox { low: vec![1.0], high: vec![0.0] };
         let msg = d.validate(1).unwrap_err().to_string();
         assert!(msg.contains("low[0]"), "{msg}");
-        let g = InitialDistribution::Gaussian {
-            mean: vec![0.0; 2],
-            std: vec![1.0; 3],
-        };
+        let g = InitialDistribution::Gaussian { mean: vec![0.0; 2], std: vec![1.0; 3] };
         assert!(g.validate(2).unwrap_err().to_string().contains("std"));
     }
 }

@@ -40,15 +40,7 @@ impl JacobianWorkspace {
     pub fn new<S: System>(system: &S) -> Self {
         let (n, m, q) = (system.state_dim(), system.action_dim(), system.noise_dim());
         let zero = Dual64::from_re(0.0);
-        Self {
-            n,
-            m,
-            q,
-            s: vec![zero; n],
-            a: vec![zero; m],
-            xi: vec![zero; q],
-            out: vec![zero; n],
-        }
+        Self { n, m, q, s: vec![zero; n], a: vec![zero; m], xi: vec![zero; q], out: vec![zero; n] }
     }
 
     /// An empty [`Transition`] of the right sizes, to be filled by
@@ -115,14 +107,7 @@ impl JacobianWorkspace {
     }
 
     /// All first derivatives of one transition, including `df/dxi`.
-    pub fn transition<S: System>(
-        &mut self,
-        system: &S,
-        s: &[f64],
-        a: &[f64],
-        xi: &[f64],
-        out: &mut Transition,
-    ) {
+    pub fn transition<S: System>(&mut self, system: &S, s: &[f64], a: &[f64], xi: &[f64], out: &mut Transition) {
         let (n, q) = (self.n, self.q);
         self.dynamics(system, s, a, xi, &mut out.next, &mut out.fs, &mut out.fa);
         for l in 0..q {
@@ -137,14 +122,7 @@ impl JacobianWorkspace {
 
     /// Reward `r(s, a)` with its gradients `dr/ds` (length n) and `dr/da`
     /// (length m).
-    pub fn reward<S: System>(
-        &mut self,
-        system: &S,
-        s: &[f64],
-        a: &[f64],
-        rs: &mut [f64],
-        ra: &mut [f64],
-    ) -> f64 {
+    pub fn reward<S: System>(&mut self, system: &S, s: &[f64], a: &[f64], rs: &mut [f64], ra: &mut [f64]) -> f64 {
         self.load(s, a, &[]);
         let mut value = None;
         for (j, d) in rs.iter_mut().enumerate().take(self.n) {

@@ -71,32 +71,15 @@ struct Layer {
 impl Mlp {
     /// A network with PyTorch-style initialisation: every weight and bias of a
     /// layer with `k` inputs uniform in `(-1/sqrt(k), 1/sqrt(k))`.
-    pub fn new<R: Rng + ?Sized>(
-        sizes: &[usize],
-        activation: Activation,
-        rng: &mut R,
-    ) -> Result<Self> {
+    pub fn new<R: Rng + ?Sized>(sizes: &[usize], activation: Activation, rng: &mut R) -> Result<Self> {
         if sizes.len() < 2 {
-            return Err(Error::invalid(
-                "network sizes",
-                "need at least an input and an output size",
-            ));
+            return Err(Error::invalid("network sizes", "need at least an input and an output size"));
         }
         if let Some(i) = sizes.iter().position(|&s| s == 0) {
-            return Err(Error::invalid(
-                format!("network sizes[{i}]"),
-                "layer sizes must be positive",
-            ));
+            return Err(Error::invalid(format!("network sizes[{i}]"), "layer sizes must be positive"));
         }
-        let mut net = Self {
-            sizes: sizes.to_vec(),
-            activation,
-            params: Vec::new(),
-        };
-        let total = (0..net.num_layers())
-            .map(|l| net.layer(l))
-            .map(|l| l.inputs * l.outputs + l.outputs)
-            .sum();
+        let mut net = Self { sizes: sizes.to_vec(), activation, params: Vec::new() };
+        let total = (0..net.num_layers()).map(|l| net.layer(l)).map(|l| l.inputs * l.outputs + l.outputs).sum();
         net.params = vec![0.0; total];
         for l in 0..net.num_layers() {
             let layer = net.layer(l);
@@ -148,20 +131,13 @@ impl Mlp {
     /// parameters finite.
     pub fn validate(&self) -> Result<()> {
         if self.sizes.len() < 2 || self.sizes.contains(&0) {
-            return Err(Error::invalid(
-                "network sizes",
-                "need at least two positive sizes",
-            ));
+            return Err(Error::invalid("network sizes", "need at least two positive sizes"));
         }
-        let expected: usize = (0..self.num_layers())
-            .map(|l| self.layer(l))
-            .map(|l| l.inputs * l.outputs + l.outputs)
-            .sum();
+        let expected: usize =
+            (0..self.num_layers()).map(|l| self.layer(l)).map(|l| l.inputs * l.outputs + l.outputs).sum();
         Error::check_dim("network parameters", expected, self.params.len())?;
         if self.params.iter().any(|p| !p.is_finite()) {
-            return Err(Error::NonFinite {
-                what: "network parameters".into(),
-            });
+            return Err(Error::NonFinite { what: "network parameters".into() });
         }
         Ok(())
     }
@@ -180,50 +156,27 @@ impl Mlp {
             offset += self.sizes[k] * self.sizes[k + 1] + self.sizes[k + 1];
         }
         let (inputs, outputs) = (self.sizes[l], self.sizes[l + 1]);
-        Layer {
-            inputs,
-            outputs,
-            weight: offset,
-            bias: offset + inputs * outputs,
-        }
+        Layer { inputs, outputs, weight: offset, bias: offset + inputs * outputs }
     }
 
     fn weight(&self, layer: &Layer) -> MatRef<'_, f64> {
-        MatRef::from_column_major_slice(
-            &self.params[layer.weight..layer.bias],
-            layer.inputs,
-            layer.outputs,
-        )
+        MatRef::from_column_major_slice(&self.params[layer.weight..layer.bias], layer.inputs, layer.outputs)
     }
 
     /// A tape for batches of up to `capacity` rows.
     pub fn new_tape(&self, capacity: usize) -> MlpTape {
-        let hidden = self.sizes[1..self.sizes.len() - 1]
-            .iter()
-            .map(|&w| vec![0.0; capacity * w])
-            .collect();
-        MlpTape {
-            capacity,
-            rows: 0,
-            hidden,
-            output: vec![0.0; capacity * self.output_dim()],
-        }
+        let hidden = self.sizes[1..self.sizes.len() - 1].iter().map(|&w| vec![0.0; capacity * w]).collect();
+        MlpTape { capacity, rows: 0, hidden, output: vec![0.0; capacity * self.output_dim()] }
     }
 
     /// Reverse-pass scratch for batches of up to `capacity` rows.
     pub fn new_scratch(&self, capacity: usize) -> MlpScratch {
-        MlpScratch {
-            a: vec![0.0; capacity * self.max_width()],
-            b: vec![0.0; capacity * self.max_width()],
-        }
+        MlpScratch { a: vec![0.0; capacity * self.max_width()], b: vec![0.0; capacity * self.max_width()] }
     }
 
     /// Scratch for [`Mlp::forward_one`].
     pub fn new_one_scratch(&self) -> MlpOneScratch {
-        MlpOneScratch {
-            a: vec![0.0; self.max_width()],
-            b: vec![0.0; self.max_width()],
-        }
+        MlpOneScratch { a: vec![0.0; self.max_width()], b: vec![0.0; self.max_width()] }
     }
 
     /// Runs the batch `x` (`rows x input_dim`) forward, keeping what the
@@ -245,17 +198,9 @@ impl Mlp {
             let input = if l == 0 {
                 x
             } else {
-                MatRef::from_column_major_slice(
-                    &done[l - 1][..rows * layer.inputs],
-                    rows,
-                    layer.inputs,
-                )
+                MatRef::from_column_major_slice(&done[l - 1][..rows * layer.inputs], rows, layer.inputs)
             };
-            let out: &mut [f64] = if l == last {
-                &mut tape.output
-            } else {
-                &mut rest[0]
-            };
+            let out: &mut [f64] = if l == last { &mut tape.output } else { &mut rest[0] };
             let out = &mut out[..rows * layer.outputs];
             matmul(
                 MatMut::from_column_major_slice_mut(out, rows, layer.outputs),
@@ -295,11 +240,7 @@ impl Mlp {
     ) {
         let rows = tape.rows;
         assert_eq!(x.nrows(), rows, "input rows differ from the recorded batch");
-        assert_eq!(
-            d_out.len(),
-            rows * self.output_dim(),
-            "output cotangent size"
-        );
+        assert_eq!(d_out.len(), rows * self.output_dim(), "output cotangent size");
         if let Some(g) = grad.as_deref() {
             assert_eq!(g.len(), self.num_params(), "gradient size");
         }
@@ -308,23 +249,14 @@ impl Mlp {
         scratch.a[..d_out.len()].copy_from_slice(d_out);
         for l in (0..=last).rev() {
             let layer = self.layer(l);
-            let delta = MatRef::from_column_major_slice(
-                &scratch.a[..rows * layer.outputs],
-                rows,
-                layer.outputs,
-            );
+            let delta = MatRef::from_column_major_slice(&scratch.a[..rows * layer.outputs], rows, layer.outputs);
             let input = if l == 0 {
                 x
             } else {
-                MatRef::from_column_major_slice(
-                    &tape.hidden[l - 1][..rows * layer.inputs],
-                    rows,
-                    layer.inputs,
-                )
+                MatRef::from_column_major_slice(&tape.hidden[l - 1][..rows * layer.inputs], rows, layer.inputs)
             };
             if let Some(g) = grad.as_deref_mut() {
-                let (gw, gb) = g[layer.weight..layer.bias + layer.outputs]
-                    .split_at_mut(layer.inputs * layer.outputs);
+                let (gw, gb) = g[layer.weight..layer.bias + layer.outputs].split_at_mut(layer.inputs * layer.outputs);
                 matmul(
                     MatMut::from_column_major_slice_mut(gw, layer.inputs, layer.outputs),
                     Accum::Add,
@@ -333,10 +265,7 @@ impl Mlp {
                     1.0,
                     Par::Seq,
                 );
-                for (b, col) in gb
-                    .iter_mut()
-                    .zip(scratch.a[..rows * layer.outputs].chunks_exact(rows))
-                {
+                for (b, col) in gb.iter_mut().zip(scratch.a[..rows * layer.outputs].chunks_exact(rows)) {
                     *b += col.iter().sum::<f64>();
                 }
             }
@@ -364,10 +293,7 @@ impl Mlp {
                 Par::Seq,
             );
             let act = self.activation;
-            for (d, &y) in below
-                .iter_mut()
-                .zip(&tape.hidden[l - 1][..rows * layer.inputs])
-            {
+            for (d, &y) in below.iter_mut().zip(&tape.hidden[l - 1][..rows * layer.inputs]) {
                 *d *= act.derivative_from_output(y);
             }
             std::mem::swap(&mut scratch.a, &mut scratch.b);
@@ -383,22 +309,10 @@ impl Mlp {
             let input = &scratch.a[..layer.inputs];
             let weights = &self.params[layer.weight..layer.bias];
             let bias = &self.params[layer.bias..layer.bias + layer.outputs];
-            let dst = if l == last {
-                &mut *out
-            } else {
-                &mut scratch.b[..layer.outputs]
-            };
-            for ((o, column), &b) in dst
-                .iter_mut()
-                .zip(weights.chunks_exact(layer.inputs))
-                .zip(bias)
-            {
+            let dst = if l == last { &mut *out } else { &mut scratch.b[..layer.outputs] };
+            for ((o, column), &b) in dst.iter_mut().zip(weights.chunks_exact(layer.inputs)).zip(bias) {
                 let z = b + dot(input, column);
-                *o = if l == last {
-                    z
-                } else {
-                    self.activation.apply(z)
-                };
+                *o = if l == last { z } else { self.activation.apply(z) };
             }
             std::mem::swap(&mut scratch.a, &mut scratch.b);
         }

@@ -39,9 +39,7 @@ impl TruncatedNormal {
         if low >= high || mass.is_nan() || mass < 0.01 {
             return Err(crate::Error::invalid(
                 "truncated normal",
-                format!(
-                    "interval ({low}, {high}) must be non-empty and hold at least 1% of the mass"
-                ),
+                format!("interval ({low}, {high}) must be non-empty and hold at least 1% of the mass"),
             ));
         }
         Ok(Self { low, high })
@@ -96,8 +94,7 @@ fn erfc(x: f64) -> f64 {
                 + t * (0.096_784_18
                     + t * (-0.186_288_06
                         + t * (0.278_868_07
-                            + t * (-1.135_203_98
-                                + t * (1.488_515_87 + t * (-0.822_152_23 + t * 0.170_872_77))))))));
+                            + t * (-1.135_203_98 + t * (1.488_515_87 + t * (-0.822_152_23 + t * 0.170_872_77))))))));
     let r = t * poly.exp();
     if x >= 0.0 {
         r

@@ -49,11 +49,7 @@ impl Actor {
     pub fn new(net: Mlp, bounds: ActionBounds) -> Result<Self> {
         Error::check_dim("actor output", bounds.dim(), net.output_dim())?;
         let squash = Some(TanhSquash::new(&bounds));
-        Ok(Self {
-            net,
-            bounds,
-            squash,
-        })
+        Ok(Self { net, bounds, squash })
     }
 
     /// Rebuilds derived state after deserialisation and checks consistency.
@@ -66,20 +62,14 @@ impl Actor {
 
     /// The output squash.
     pub fn squash(&self) -> &TanhSquash {
-        self.squash
-            .as_ref()
-            .expect("actor built through new or validate")
+        self.squash.as_ref().expect("actor built through new or validate")
     }
 
     /// Squashes the raw outputs in `tape` into `actions` (column-major).
     pub fn squash_outputs(&self, tape: &MlpTape, actions: &mut [f64]) {
         let rows = tape.rows();
         let squash = self.squash();
-        for (k, (dst, raw)) in actions
-            .chunks_exact_mut(rows)
-            .zip(tape.output().chunks_exact(rows))
-            .enumerate()
-        {
+        for (k, (dst, raw)) in actions.chunks_exact_mut(rows).zip(tape.output().chunks_exact(rows)).enumerate() {
             for (a, z) in dst.iter_mut().zip(raw) {
                 *a = squash.apply(k, *z);
             }
@@ -108,9 +98,7 @@ impl Policy for Actor {
     }
 
     fn scratch(&self, capacity: usize) -> ActorScratch {
-        ActorScratch {
-            tape: self.net.new_tape(capacity),
-        }
+        ActorScratch { tape: self.net.new_tape(capacity) }
     }
 
     fn act_batch(&self, states: MatRef<'_, f64>, actions: &mut [f64], scratch: &mut ActorScratch) {

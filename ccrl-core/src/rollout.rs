@@ -49,26 +49,18 @@ pub struct RolloutSettings {
 impl RolloutSettings {
     /// Checks ranges: positive sizes, `0 < gamma <= 1`, `eta > 0`.
     pub fn validate(&self) -> Result<()> {
-        for (what, v) in [
-            ("trajectories", self.trajectories),
-            ("horizon", self.horizon),
-            ("chunk_size", self.chunk_size),
-        ] {
+        for (what, v) in
+            [("trajectories", self.trajectories), ("horizon", self.horizon), ("chunk_size", self.chunk_size)]
+        {
             if v == 0 {
                 return Err(Error::invalid(what, "must be at least 1"));
             }
         }
         if !(self.gamma > 0.0 && self.gamma <= 1.0) {
-            return Err(Error::invalid(
-                "gamma",
-                format!("must lie in (0, 1], got {}", self.gamma),
-            ));
+            return Err(Error::invalid("gamma", format!("must lie in (0, 1], got {}", self.gamma)));
         }
         if !(self.eta > 0.0 && self.eta.is_finite()) {
-            return Err(Error::invalid(
-                "eta",
-                format!("must be positive, got {}", self.eta),
-            ));
+            return Err(Error::invalid("eta", format!("must be positive, got {}", self.eta)));
         }
         Ok(())
     }
@@ -145,19 +137,42 @@ struct Head {
 }
 
 /// The rollout engine for one system, initial distribution and settings.
+///
+/// It keeps one workspace per chunk between the forward and the reverse
+/// phase, and between calls, so repeated runs allocate almost nothing; the
+/// actor's stored activations take about `8 M (N + 1) (sum of hidden
+/// widths)` bytes.
 pub struct Rollout<'a, S: System> {
+    ctx: Context<'a, S>,
+    workspaces: Vec<Workspace>,
+    shapes: (Vec<usize>, Vec<usize>),
+}
+
+/// What the forward phase measured, handed to the caller before it picks
+/// which gradients to compute ([`Rollout::run_adaptive`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ForwardSummary {
+    /// Trajectories simulated.
+    pub trajectories: usize,
+    /// Trajectories safe for all N steps.
+    pub safe_count: usize,
+    /// Estimate of `J_r`.
+    pub reward_objective: f64,
+    /// Estimate of `J_c`.
+    pub constraint_objective: f64,
+}
+
+impl ForwardSummary {
+    /// The estimated joint safe probability `m / M`.
+    pub fn safe_probability(&self) -> f64 {
+        self.safe_count as f64 / self.trajectories as f64
+    }
+}
+
+struct Context<'a, S: System> {
     system: &'a S,
     initial: &'a InitialDistribution,
     settings: RolloutSettings,
-}
-
-struct ChunkResult {
-    safe: Vec<bool>,
-    reward_sum: f64,
-    cost_sum: f64,
-    critic_loss_sum: f64,
-    critic_grad: Vec<f64>,
-    head_grads: Vec<Vec<f64>>,
 }
 
 /// Everything one chunk needs, allocated once per worker and reused.
@@ -194,16 +209,15 @@ struct Workspace {
     ra: Vec<f64>,
     hs: Vec<f64>,
     lam_new: Vec<f64>,
+    rows: usize,
+    reward_sum: f64,
+    critic_loss_sum: f64,
+    critic_grad: Vec<f64>,
+    head_grads: Vec<Vec<f64>>,
 }
 
 impl Workspace {
-    fn new<S: System>(
-        system: &S,
-        actor: &Actor,
-        critic: &Critic,
-        cap: usize,
-        horizon: usize,
-    ) -> Self {
+    fn new<S: System>(system: &S, actor: &Actor, critic: &Critic, cap: usize, horizon: usize) -> Self {
         let (n, m, q) = (system.state_dim(), system.action_dim(), system.noise_dim());
         Self {
             cap,
@@ -238,6 +252,11 @@ impl Workspace {
             ra: vec![0.0; m],
             hs: vec![0.0; n],
             lam_new: vec![0.0; n],
+            rows: 0,
+            reward_sum: 0.0,
+            critic_loss_sum: 0.0,
+            critic_grad: vec![0.0; critic.net.num_params()],
+            head_grads: vec![vec![0.0; actor.net.num_params()]; 2],
         }
     }
 
@@ -276,94 +295,101 @@ fn scatter(block: &mut [f64], rows: usize, i: usize, row: &[f64]) {
 impl<'a, S: System> Rollout<'a, S> {
     /// An engine; fails when the settings or the initial distribution do not
     /// fit the system.
-    pub fn new(
-        system: &'a S,
-        initial: &'a InitialDistribution,
-        settings: RolloutSettings,
-    ) -> Result<Self> {
+    pub fn new(system: &'a S, initial: &'a InitialDistribution, settings: RolloutSettings) -> Result<Self> {
         settings.validate()?;
         initial.validate(system.state_dim())?;
         Ok(Self {
-            system,
-            initial,
-            settings,
+            ctx: Context { system, initial, settings },
+            workspaces: Vec::new(),
+            shapes: (Vec::new(), Vec::new()),
         })
     }
 
     /// The settings.
     pub fn settings(&self) -> &RolloutSettings {
-        &self.settings
+        &self.ctx.settings
     }
 
     /// Runs iteration `iteration` of seed `seed`: simulates, estimates, and
     /// computes the requested gradients.
     pub fn run(
-        &self,
+        &mut self,
         actor: &Actor,
         critic: &Critic,
         seed: u64,
         iteration: u64,
         request: GradientRequest,
     ) -> Result<RolloutOutcome> {
-        let (n, m) = (self.system.state_dim(), self.system.action_dim());
+        self.run_adaptive(actor, critic, seed, iteration, |_| request)
+    }
+
+    /// Like [`Rollout::run`], but the gradients to compute are chosen by
+    /// `decide` after the forward phase, from what it measured (CCAC's
+    /// penalty weight depends on this very rollout's safe probability).
+    pub fn run_adaptive(
+        &mut self,
+        actor: &Actor,
+        critic: &Critic,
+        seed: u64,
+        iteration: u64,
+        decide: impl FnOnce(&ForwardSummary) -> GradientRequest,
+    ) -> Result<RolloutOutcome> {
+        let ctx = &self.ctx;
+        let (n, m) = (ctx.system.state_dim(), ctx.system.action_dim());
         Error::check_dim("actor input", n, actor.net.input_dim())?;
         Error::check_dim("actor output", m, actor.net.output_dim())?;
         Error::check_dim("critic input", n + m, critic.net.input_dim())?;
         Error::check_dim("critic output", 1, critic.net.output_dim())?;
-        let heads: Vec<Head> = match request {
-            GradientRequest::None => vec![],
-            GradientRequest::Combined { reward, constraint } => vec![Head {
-                alpha: reward,
-                beta: constraint,
-            }],
-            GradientRequest::Separate => vec![
-                Head {
-                    alpha: 1.0,
-                    beta: 0.0,
-                },
-                Head {
-                    alpha: 0.0,
-                    beta: 1.0,
-                },
-            ],
-        };
-        let settings = &self.settings;
-        let results: Vec<ChunkResult> = (0..settings.chunks())
-            .into_par_iter()
-            .map_init(
-                || {
-                    Workspace::new(
-                        self.system,
-                        actor,
-                        critic,
-                        settings.chunk_size,
-                        settings.horizon,
-                    )
-                },
-                |ws, c| self.chunk(ws, actor, critic, seed, iteration, c, &heads),
-            )
-            .collect();
+        let settings = &ctx.settings;
+        let shapes = (actor.net.sizes().to_vec(), critic.net.sizes().to_vec());
+        if self.workspaces.is_empty() || self.shapes != shapes {
+            self.workspaces = (0..settings.chunks())
+                .into_par_iter()
+                .map(|_| Workspace::new(ctx.system, actor, critic, settings.chunk_size, settings.horizon))
+                .collect();
+            self.shapes = shapes;
+        }
 
+        self.workspaces
+            .par_iter_mut()
+            .enumerate()
+            .for_each(|(c, ws)| ctx.forward(ws, actor, critic, seed, iteration, c));
         let total = settings.trajectories as f64;
         let mut safe = Vec::with_capacity(settings.trajectories);
         let (mut reward_sum, mut cost_sum, mut loss_sum) = (0.0, 0.0, 0.0);
         let mut critic_gradient = vec![0.0; critic.net.num_params()];
+        for ws in &self.workspaces {
+            safe.extend_from_slice(&ws.safe[..ws.rows]);
+            reward_sum += ws.reward_sum;
+            cost_sum += ws.costs[..ws.rows].iter().sum::<f64>();
+            loss_sum += ws.critic_loss_sum;
+            add_into(&mut critic_gradient, &ws.critic_grad);
+        }
+        let summary = ForwardSummary {
+            trajectories: settings.trajectories,
+            safe_count: safe.iter().filter(|s| **s).count(),
+            reward_objective: reward_sum / total,
+            constraint_objective: cost_sum / total,
+        };
+
+        let request = decide(&summary);
+        let heads: Vec<Head> = match request {
+            GradientRequest::None => vec![],
+            GradientRequest::Combined { reward, constraint } => vec![Head { alpha: reward, beta: constraint }],
+            GradientRequest::Separate => vec![Head { alpha: 1.0, beta: 0.0 }, Head { alpha: 0.0, beta: 1.0 }],
+        };
         let mut head_grads = vec![vec![0.0; actor.net.num_params()]; heads.len()];
-        for r in &results {
-            safe.extend_from_slice(&r.safe);
-            reward_sum += r.reward_sum;
-            cost_sum += r.cost_sum;
-            loss_sum += r.critic_loss_sum;
-            add_into(&mut critic_gradient, &r.critic_grad);
-            for (acc, g) in head_grads.iter_mut().zip(&r.head_grads) {
-                add_into(acc, g);
+        if !heads.is_empty() {
+            self.workspaces.par_iter_mut().for_each(|ws| ctx.reverse(ws, actor, critic, &heads));
+            for ws in &self.workspaces {
+                for (acc, g) in head_grads.iter_mut().zip(&ws.head_grads) {
+                    add_into(acc, g);
+                }
             }
         }
         let actor_gradient = match request {
             GradientRequest::None => ActorGradient::None,
-            GradientRequest::Combined { .. } => {
-                ActorGradient::Combined(head_grads.pop().expect("one head"))
-            }
+            GradientRequest::Combined { .. } => ActorGradient::Combined(head_grads.pop().expect("one head")),
             GradientRequest::Separate => {
                 let constraint = head_grads.pop().expect("two heads");
                 let reward = head_grads.pop().expect("two heads");
@@ -371,32 +397,27 @@ impl<'a, S: System> Rollout<'a, S> {
             }
         };
         Ok(RolloutOutcome {
-            safe_count: safe.iter().filter(|s| **s).count(),
+            safe_count: summary.safe_count,
             safe,
-            reward_objective: reward_sum / total,
-            constraint_objective: cost_sum / total,
+            reward_objective: summary.reward_objective,
+            constraint_objective: summary.constraint_objective,
             actor_gradient,
             critic_loss: loss_sum / total,
             critic_gradient,
         })
     }
+}
 
-    #[allow(clippy::too_many_arguments)]
-    fn chunk(
-        &self,
-        ws: &mut Workspace,
-        actor: &Actor,
-        critic: &Critic,
-        seed: u64,
-        iteration: u64,
-        c: usize,
-        heads: &[Head],
-    ) -> ChunkResult {
+impl<S: System> Context<'_, S> {
+    /// Simulates chunk `c`, evaluates the critic and its semi-gradient, and
+    /// leaves everything the reverse phase needs in `ws`.
+    fn forward(&self, ws: &mut Workspace, actor: &Actor, critic: &Critic, seed: u64, iteration: u64, c: usize) {
         let sys = self.system;
         let st = &self.settings;
         let (n, m, q, big_n) = (ws.n, ws.m, ws.q, st.horizon);
         let first = c * st.chunk_size;
         let rows = st.chunk_size.min(st.trajectories - first);
+        ws.rows = rows;
         let inv_m = 1.0 / st.trajectories as f64;
 
         // Draw everything random first, in a fixed order.
@@ -437,12 +458,7 @@ impl<'a, S: System> Rollout<'a, S> {
                 let h = sys.constraint(&ws.next[..]);
                 ws.safe[i] &= h < 0.0;
                 ws.costs[i] += sigmoid(st.eta * h);
-                scatter(
-                    &mut ws.states[so_next..so_next + rows * n],
-                    rows,
-                    i,
-                    &ws.next,
-                );
+                scatter(&mut ws.states[so_next..so_next + rows * n], rows, i, &ws.next);
             }
         }
         let discount_n = st.gamma.powi(big_n as i32);
@@ -450,11 +466,7 @@ impl<'a, S: System> Rollout<'a, S> {
         // Critic at (s_0, a_0) and (s_N, a_N).
         let ao_n = ws.action_block(big_n);
         let so_n = ws.state_block(big_n);
-        concat_columns(
-            &ws.states[..rows * n],
-            &ws.actions[..rows * m],
-            &mut ws.critic_in0[..rows * (n + m)],
-        );
+        concat_columns(&ws.states[..rows * n], &ws.actions[..rows * m], &mut ws.critic_in0[..rows * (n + m)]);
         concat_columns(
             &ws.states[so_n..so_n + rows * n],
             &ws.actions[ao_n..ao_n + rows * m],
@@ -474,49 +486,33 @@ impl<'a, S: System> Rollout<'a, S> {
             critic_loss_sum += 0.5 * err * err;
             ws.dout[i] = err * inv_m;
         }
-        let mut critic_grad = vec![0.0; critic.net.num_params()];
+        ws.reward_sum = reward_sum;
+        ws.critic_loss_sum = critic_loss_sum;
+        ws.critic_grad.fill(0.0);
         critic.net.backward(
             in0,
             &ws.critic_tape0,
             &ws.dout[..rows],
-            Some(&mut critic_grad),
+            Some(&mut ws.critic_grad),
             None,
             &mut ws.critic_scratch,
         );
-        let cost_sum = ws.costs[..rows].iter().sum();
-
-        let head_grads = if heads.is_empty() {
-            Vec::new()
-        } else {
-            self.reverse(ws, actor, critic, rows, discount_n, heads)
-        };
-
-        ChunkResult {
-            safe: ws.safe[..rows].to_vec(),
-            reward_sum,
-            cost_sum,
-            critic_loss_sum,
-            critic_grad,
-            head_grads,
-        }
     }
 
-    /// The adjoint pass for every head over one chunk.
-    fn reverse(
-        &self,
-        ws: &mut Workspace,
-        actor: &Actor,
-        critic: &Critic,
-        rows: usize,
-        discount_n: f64,
-        heads: &[Head],
-    ) -> Vec<Vec<f64>> {
+    /// The adjoint pass for every head over one chunk; the gradients are left
+    /// in `ws.head_grads`.
+    fn reverse(&self, ws: &mut Workspace, actor: &Actor, critic: &Critic, heads: &[Head]) {
         let sys = self.system;
         let st = &self.settings;
         let (n, m, q, big_n) = (ws.n, ws.m, ws.q, st.horizon);
         let inv_m = 1.0 / st.trajectories as f64;
         let eta = st.eta;
-        let mut grads = vec![vec![0.0; actor.net.num_params()]; heads.len()];
+        let rows = ws.rows;
+        let discount_n = st.gamma.powi(st.horizon as i32);
+        let mut grads = std::mem::take(&mut ws.head_grads);
+        for g in &mut grads {
+            g.fill(0.0);
+        }
         let needs_reward = heads.iter().any(|h| h.alpha != 0.0);
         let needs_cost = heads.iter().any(|h| h.beta != 0.0);
 
@@ -554,7 +550,7 @@ impl<'a, S: System> Rollout<'a, S> {
                 }
             }
         }
-        self.actor_vjp(ws, actor, big_n, rows, &mut grads);
+        self.actor_vjp(ws, actor, big_n, rows, &mut grads[..heads.len()]);
 
         for t in (0..big_n).rev() {
             let discount = st.gamma.powi(t as i32);
@@ -565,8 +561,7 @@ impl<'a, S: System> Rollout<'a, S> {
                 gather(&ws.states[so..so + rows * n], rows, i, &mut ws.s);
                 gather(&ws.actions[ao..ao + rows * m], rows, i, &mut ws.a);
                 let xi = &ws.noise[no + i * q..no + (i + 1) * q];
-                ws.jac
-                    .dynamics(sys, &ws.s, &ws.a, xi, &mut ws.next, &mut ws.fs, &mut ws.fa);
+                ws.jac.dynamics(sys, &ws.s, &ws.a, xi, &mut ws.next, &mut ws.fs, &mut ws.fa);
                 if needs_reward {
                     ws.jac.reward(sys, &ws.s, &ws.a, &mut ws.rs, &mut ws.ra);
                 }
@@ -581,22 +576,14 @@ impl<'a, S: System> Rollout<'a, S> {
                     let lam = &mut ws.lam[k];
                     let rw = head.alpha * discount * inv_m;
                     for kk in 0..m {
-                        let mut v = if head.alpha != 0.0 {
-                            rw * ws.ra[kk]
-                        } else {
-                            0.0
-                        };
+                        let mut v = if head.alpha != 0.0 { rw * ws.ra[kk] } else { 0.0 };
                         for j in 0..n {
                             v += lam[i + j * rows] * ws.fa[j * m + kk];
                         }
                         ws.g[k][i + kk * rows] = v;
                     }
                     for j in 0..n {
-                        let mut v = if head.alpha != 0.0 {
-                            rw * ws.rs[j]
-                        } else {
-                            0.0
-                        };
+                        let mut v = if head.alpha != 0.0 { rw * ws.rs[j] } else { 0.0 };
                         for l in 0..n {
                             v += lam[i + l * rows] * ws.fs[l * n + j];
                         }
@@ -610,22 +597,15 @@ impl<'a, S: System> Rollout<'a, S> {
                     }
                 }
             }
-            self.actor_vjp(ws, actor, t, rows, &mut grads);
+            self.actor_vjp(ws, actor, t, rows, &mut grads[..heads.len()]);
         }
-        grads
+        ws.head_grads = grads;
     }
 
     /// For every head: pulls the action cotangent `g` at step `t` through
     /// the squash and the actor, adding the weight gradient to `grads[k]`
     /// and `g dpi/ds` to `lam[k]`.
-    fn actor_vjp(
-        &self,
-        ws: &mut Workspace,
-        actor: &Actor,
-        t: usize,
-        rows: usize,
-        grads: &mut [Vec<f64>],
-    ) {
+    fn actor_vjp(&self, ws: &mut Workspace, actor: &Actor, t: usize, rows: usize, grads: &mut [Vec<f64>]) {
         let (n, m) = (ws.n, ws.m);
         let so = ws.state_block(t);
         let ao = ws.action_block(t);
@@ -633,23 +613,14 @@ impl<'a, S: System> Rollout<'a, S> {
         let squash = actor.squash();
         for (k, grad) in grads.iter_mut().enumerate() {
             let g = &mut ws.g[k][..rows * m];
-            for (kk, (gc, ac)) in g
-                .chunks_exact_mut(rows)
-                .zip(ws.actions[ao..ao + rows * m].chunks_exact(rows))
-                .enumerate()
+            for (kk, (gc, ac)) in
+                g.chunks_exact_mut(rows).zip(ws.actions[ao..ao + rows * m].chunks_exact(rows)).enumerate()
             {
                 for (gv, av) in gc.iter_mut().zip(ac) {
                     *gv *= squash.derivative_from_output(kk, *av);
                 }
             }
-            actor.net.backward(
-                x,
-                &ws.tapes[t],
-                g,
-                Some(grad),
-                Some(&mut ws.dx[..rows * n]),
-                &mut ws.actor_scratch,
-            );
+            actor.net.backward(x, &ws.tapes[t], g, Some(grad), Some(&mut ws.dx[..rows * n]), &mut ws.actor_scratch);
             for (l, d) in ws.lam[k][..rows * n].iter_mut().zip(&ws.dx[..rows * n]) {
                 *l += d;
             }

@@ -37,31 +37,16 @@ impl Schedule {
             if x.is_finite() && x > 0.0 {
                 Ok(())
             } else {
-                Err(Error::invalid(
-                    format!("{what}.{name}"),
-                    format!("learning rate must be positive, got {x}"),
-                ))
+                Err(Error::invalid(format!("{what}.{name}"), format!("learning rate must be positive, got {x}")))
             }
         };
         match *self {
             Schedule::Constant(lr) => positive("0", lr),
-            Schedule::Linear {
-                start,
-                end,
-                iterations,
-            }
-            | Schedule::Exponential {
-                start,
-                end,
-                iterations,
-            } => {
+            Schedule::Linear { start, end, iterations } | Schedule::Exponential { start, end, iterations } => {
                 positive("start", start)?;
                 positive("end", end)?;
                 if iterations == 0 {
-                    return Err(Error::invalid(
-                        format!("{what}.iterations"),
-                        "must be at least 1",
-                    ));
+                    return Err(Error::invalid(format!("{what}.iterations"), "must be at least 1"));
                 }
                 Ok(())
             }
@@ -72,19 +57,11 @@ impl Schedule {
     pub fn at(&self, k: u64) -> f64 {
         match *self {
             Schedule::Constant(lr) => lr,
-            Schedule::Linear {
-                start,
-                end,
-                iterations,
-            } => {
+            Schedule::Linear { start, end, iterations } => {
                 let f = (k as f64 / iterations as f64).min(1.0);
                 start + (end - start) * f
             }
-            Schedule::Exponential {
-                start,
-                end,
-                iterations,
-            } => {
+            Schedule::Exponential { start, end, iterations } => {
                 let f = (k as f64 / iterations as f64).min(1.0);
                 start * (end / start).powf(f)
             }
@@ -98,19 +75,11 @@ mod tests {
 
     #[test]
     fn schedules_hit_their_end_points() {
-        let lin = Schedule::Linear {
-            start: 1.0,
-            end: 0.5,
-            iterations: 10,
-        };
+        let lin = Schedule::Linear { start: 1.0, end: 0.5, iterations: 10 };
         assert_eq!(lin.at(0), 1.0);
         assert!((lin.at(5) - 0.75).abs() < 1e-15);
         assert_eq!(lin.at(100), 0.5);
-        let exp = Schedule::Exponential {
-            start: 3.6e-4,
-            end: 2e-5,
-            iterations: 1000,
-        };
+        let exp = Schedule::Exponential { start: 3.6e-4, end: 2e-5, iterations: 1000 };
         assert!((exp.at(0) - 3.6e-4).abs() < 1e-18);
         assert!((exp.at(1000) - 2e-5).abs() < 1e-18);
         assert!((exp.at(500) - (3.6e-4f64 * 2e-5).sqrt()).abs() < 1e-12);
@@ -119,13 +88,7 @@ mod tests {
     #[test]
     fn rejects_non_positive_rates() {
         assert!(Schedule::Constant(0.0).validate("lr").is_err());
-        let e = Schedule::Linear {
-            start: 1.0,
-            end: -1.0,
-            iterations: 5,
-        }
-        .validate("actor_lr")
-        .unwrap_err();
+        let e = Schedule::Linear { start: 1.0, end: -1.0, iterations: 5 }.validate("actor_lr").unwrap_err();
         assert!(e.to_string().contains("actor_lr.end"));
     }
 }

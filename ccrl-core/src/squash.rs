@@ -15,18 +15,8 @@ pub struct TanhSquash {
 impl TanhSquash {
     /// The squash onto `bounds`.
     pub fn new(bounds: &ActionBounds) -> Self {
-        let center = bounds
-            .low()
-            .iter()
-            .zip(bounds.high())
-            .map(|(l, h)| 0.5 * (l + h))
-            .collect();
-        let half_width = bounds
-            .low()
-            .iter()
-            .zip(bounds.high())
-            .map(|(l, h)| 0.5 * (h - l))
-            .collect();
+        let center = bounds.low().iter().zip(bounds.high()).map(|(l, h)| 0.5 * (l + h)).collect();
+        let half_width = bounds.low().iter().zip(bounds.high()).map(|(l, h)| 0.5 * (h - l)).collect();
         Self { center, half_width }
     }
 

@@ -22,10 +22,7 @@ pub const Z_95: f64 = 1.959_963_984_540_054;
 /// a 99.9% threshold where a sample sees few failures.
 pub fn wilson_interval(successes: u64, trials: u64, z: f64) -> Interval {
     if trials == 0 {
-        return Interval {
-            low: 0.0,
-            high: 1.0,
-        };
+        return Interval { low: 0.0, high: 1.0 };
     }
     let n = trials as f64;
     let p = successes as f64 / n;
@@ -33,10 +30,7 @@ pub fn wilson_interval(successes: u64, trials: u64, z: f64) -> Interval {
     let denom = 1.0 + z2 / n;
     let center = (p + z2 / (2.0 * n)) / denom;
     let half = z * (p * (1.0 - p) / n + z2 / (4.0 * n * n)).sqrt() / denom;
-    Interval {
-        low: (center - half).max(0.0),
-        high: (center + half).min(1.0),
-    }
+    Interval { low: (center - half).max(0.0), high: (center + half).min(1.0) }
 }
 
 #[cfg(test)]
@@ -48,19 +42,13 @@ mod tests {
         // 81 of 263 (Wilson 1927 as tabulated by Newcombe 1998, example c):
         // 0.2553 to 0.3662 at 95%.
         let i = wilson_interval(81, 263, Z_95);
-        assert!(
-            (i.low - 0.2553).abs() < 5e-5 && (i.high - 0.3662).abs() < 5e-5,
-            "{i:?}"
-        );
+        assert!((i.low - 0.2553).abs() < 5e-5 && (i.high - 0.3662).abs() < 5e-5, "{i:?}");
         // 0 of 10: 0 to 0.2775.
         let i = wilson_interval(0, 10, Z_95);
         assert!(i.low == 0.0 && (i.high - 0.2775).abs() < 5e-5, "{i:?}");
         // 15 of 148: 0.0624 to 0.1605 (Newcombe example a).
         let i = wilson_interval(15, 148, Z_95);
-        assert!(
-            (i.low - 0.0624).abs() < 5e-5 && (i.high - 0.1605).abs() < 5e-5,
-            "{i:?}"
-        );
+        assert!((i.low - 0.0624).abs() < 5e-5 && (i.high - 0.1605).abs() < 5e-5, "{i:?}");
     }
 
     #[test]

@@ -10,18 +10,13 @@ use rand::RngExt;
 /// `L = sum(c ⊙ net(x))` for a fixed cotangent `c`.
 fn loss(net: &Mlp, x: &[f64], rows: usize, c: &[f64]) -> f64 {
     let mut tape = net.new_tape(rows);
-    net.forward(
-        MatRef::from_column_major_slice(x, rows, net.input_dim()),
-        &mut tape,
-    );
+    net.forward(MatRef::from_column_major_slice(x, rows, net.input_dim()), &mut tape);
     tape.output().iter().zip(c).map(|(o, c)| o * c).sum()
 }
 
 fn random_vec(seed: u64, len: usize, scale: f64) -> Vec<f64> {
     let mut rng = stream(seed, Purpose::Other, 7, 0);
-    (0..len)
-        .map(|_| scale * (2.0 * rng.random::<f64>() - 1.0))
-        .collect()
+    (0..len).map(|_| scale * (2.0 * rng.random::<f64>() - 1.0)).collect()
 }
 
 fn check(activation: Activation, sizes: Vec<usize>, rows: usize, seed: u64, tol: f64) {
@@ -46,11 +41,7 @@ fn check(activation: Activation, sizes: Vec<usize>, rows: usize, seed: u64, tol:
         xp[i] += h;
         xn[i] -= h;
         let fd = (loss(&net, &xp, rows, &c) - loss(&net, &xn, rows, &c)) / (2.0 * h);
-        assert!(
-            (fd - dx[i]).abs() <= tol * (1.0 + fd.abs()),
-            "input {i}: fd {fd} vs {}",
-            dx[i]
-        );
+        assert!((fd - dx[i]).abs() <= tol * (1.0 + fd.abs()), "input {i}: fd {fd} vs {}", dx[i]);
     }
     // Every parameter.
     for p in 0..net.num_params() {
@@ -58,11 +49,7 @@ fn check(activation: Activation, sizes: Vec<usize>, rows: usize, seed: u64, tol:
         np.params_mut()[p] += h;
         nn.params_mut()[p] -= h;
         let fd = (loss(&np, &x, rows, &c) - loss(&nn, &x, rows, &c)) / (2.0 * h);
-        assert!(
-            (fd - grad[p]).abs() <= tol * (1.0 + fd.abs()),
-            "param {p}: fd {fd} vs {}",
-            grad[p]
-        );
+        assert!((fd - grad[p]).abs() <= tol * (1.0 + fd.abs()), "param {p}: fd {fd} vs {}", grad[p]);
     }
 }
 

@@ -51,77 +51,41 @@ impl System for Wobbly {
 }
 
 fn setup(seed: u64, activation: Activation) -> (Wobbly, InitialDistribution, Actor, Critic) {
-    let sys = Wobbly {
-        bounds: ActionBounds::new(vec![-2.0], vec![1.5]).unwrap(),
-    };
-    let init = InitialDistribution::UniformBox {
-        low: vec![-0.5, -0.5],
-        high: vec![0.5, 0.5],
-    };
+    let sys = Wobbly { bounds: ActionBounds::new(vec![-2.0], vec![1.5]).unwrap() };
+    let init = InitialDistribution::UniformBox { low: vec![-0.5, -0.5], high: vec![0.5, 0.5] };
     let mut rng = stream(seed, Purpose::Init, 0, 0);
-    let actor = Actor::new(
-        Mlp::new(&[2, 8, 8, 1], activation, &mut rng).unwrap(),
-        sys.bounds.clone(),
-    )
-    .unwrap();
+    let actor = Actor::new(Mlp::new(&[2, 8, 8, 1], activation, &mut rng).unwrap(), sys.bounds.clone()).unwrap();
     let critic = Critic::new(Mlp::new(&[3, 8, 1], activation, &mut rng).unwrap(), 2, 1).unwrap();
     (sys, init, actor, critic)
 }
 
 fn settings() -> RolloutSettings {
-    RolloutSettings {
-        trajectories: 13,
-        horizon: 15,
-        chunk_size: 4,
-        gamma: 0.95,
-        eta: 3.0,
-    }
+    RolloutSettings { trajectories: 13, horizon: 15, chunk_size: 4, gamma: 0.95, eta: 3.0 }
 }
 
-fn objectives(
-    sys: &Wobbly,
-    init: &InitialDistribution,
-    actor: &Actor,
-    critic: &Critic,
-) -> (f64, f64) {
-    let r = Rollout::new(sys, init, settings()).unwrap();
+fn objectives(sys: &Wobbly, init: &InitialDistribution, actor: &Actor, critic: &Critic) -> (f64, f64) {
+    let mut r = Rollout::new(sys, init, settings()).unwrap();
     let out = r.run(actor, critic, 11, 4, GradientRequest::None).unwrap();
     (out.reward_objective, out.constraint_objective)
 }
 
 fn check(seed: u64, activation: Activation, tol: f64) {
     let (sys, init, actor, critic) = setup(seed, activation);
-    let rollout = Rollout::new(&sys, &init, settings()).unwrap();
-    let out = rollout
-        .run(&actor, &critic, 11, 4, GradientRequest::Separate)
-        .unwrap();
+    let mut rollout = Rollout::new(&sys, &init, settings()).unwrap();
+    let out = rollout.run(&actor, &critic, 11, 4, GradientRequest::Separate).unwrap();
     let ActorGradient::Separate { reward, constraint } = out.actor_gradient else {
         panic!("asked for separate gradients")
     };
-    let combined = rollout
-        .run(
-            &actor,
-            &critic,
-            11,
-            4,
-            GradientRequest::Combined {
-                reward: 0.7,
-                constraint: -2.0,
-            },
-        )
-        .unwrap();
-    let ActorGradient::Combined(comb) = combined.actor_gradient else {
-        panic!("asked for a combined gradient")
-    };
+    let combined =
+        rollout.run(&actor, &critic, 11, 4, GradientRequest::Combined { reward: 0.7, constraint: -2.0 }).unwrap();
+    let ActorGradient::Combined(comb) = combined.actor_gradient else { panic!("asked for a combined gradient") };
     for ((c, r), k) in comb.iter().zip(&reward).zip(&constraint) {
         assert!((c - (0.7 * r - 2.0 * k)).abs() < 1e-12 * (1.0 + c.abs()));
     }
 
     let mut rng = stream(seed, Purpose::Other, 1, 0);
     for _ in 0..3 {
-        let dir: Vec<f64> = (0..actor.net.num_params())
-            .map(|_| 2.0 * rng.random::<f64>() - 1.0)
-            .collect();
+        let dir: Vec<f64> = (0..actor.net.num_params()).map(|_| 2.0 * rng.random::<f64>() - 1.0).collect();
         let h = 1e-5;
         let shifted = |sign: f64| {
             let mut a = actor.clone();
@@ -136,14 +100,8 @@ fn check(seed: u64, activation: Activation, tol: f64) {
         let fd_c = (cp - cn) / (2.0 * h);
         let an_r: f64 = reward.iter().zip(&dir).map(|(g, d)| g * d).sum();
         let an_c: f64 = constraint.iter().zip(&dir).map(|(g, d)| g * d).sum();
-        assert!(
-            (fd_r - an_r).abs() <= tol * (1.0 + fd_r.abs()),
-            "J_r: fd {fd_r} vs adjoint {an_r}"
-        );
-        assert!(
-            (fd_c - an_c).abs() <= tol * (1.0 + fd_c.abs()),
-            "J_c: fd {fd_c} vs adjoint {an_c}"
-        );
+        assert!((fd_r - an_r).abs() <= tol * (1.0 + fd_r.abs()), "J_r: fd {fd_r} vs adjoint {an_r}");
+        assert!((fd_c - an_c).abs() <= tol * (1.0 + fd_c.abs()), "J_c: fd {fd_c} vs adjoint {an_c}");
     }
 }
 
@@ -169,10 +127,7 @@ proptest! {
 fn one_and_two_threads_give_identical_results() {
     let (sys, init, actor, critic) = setup(3, Activation::Relu);
     let run = |threads: usize| {
-        let pool = rayon::ThreadPoolBuilder::new()
-            .num_threads(threads)
-            .build()
-            .unwrap();
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         pool.install(|| {
             Rollout::new(&sys, &init, settings())
                 .unwrap()

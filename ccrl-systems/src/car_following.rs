@@ -63,20 +63,13 @@ impl CarFollowing {
     /// The plant with the given parameters, validated.
     pub fn new(params: CarFollowingParams) -> Result<Self> {
         if !(params.dt.is_finite() && params.dt > 0.0) {
-            return Err(Error::invalid(
-                "car_following.dt",
-                format!("must be positive, got {}", params.dt),
-            ));
+            return Err(Error::invalid("car_following.dt", format!("must be positive, got {}", params.dt)));
         }
         let bounds = ActionBounds::new(vec![params.min_accel], vec![params.max_accel])
             .map_err(|e| Error::invalid("car_following.min_accel/max_accel", e.to_string()))?;
         let noise = TruncatedNormal::new(-params.noise_bound, params.noise_bound)
             .map_err(|e| Error::invalid("car_following.noise_bound", e.to_string()))?;
-        Ok(Self {
-            params,
-            bounds,
-            noise,
-        })
+        Ok(Self { params, bounds, noise })
     }
 
     /// The paper's plant.
@@ -169,19 +162,9 @@ mod tests {
 
     #[test]
     fn rejects_bad_parameters() {
-        let bad = CarFollowingParams {
-            min_accel: 3.0,
-            max_accel: -4.0,
-            ..Default::default()
-        };
-        assert!(CarFollowing::new(bad)
-            .unwrap_err()
-            .to_string()
-            .contains("accel"));
-        let bad = CarFollowingParams {
-            dt: 0.0,
-            ..Default::default()
-        };
+        let bad = CarFollowingParams { min_accel: 3.0, max_accel: -4.0, ..Default::default() };
+        assert!(CarFollowing::new(bad).unwrap_err().to_string().contains("accel"));
+        let bad = CarFollowingParams { dt: 0.0, ..Default::default() };
         assert!(CarFollowing::new(bad).is_err());
     }
 }

@@ -82,11 +82,7 @@ impl Pendulum {
         }
         let bounds = ActionBounds::new(vec![-params.max_torque], vec![params.max_torque])?;
         let noise = TruncatedNormal::new(-4.0, 4.0)?;
-        Ok(Self {
-            params,
-            bounds,
-            noise,
-        })
+        Ok(Self { params, bounds, noise })
     }
 }
 
@@ -110,9 +106,7 @@ impl System for Pendulum {
     fn step<D: Real>(&self, s: &[D], a: &[D], xi: &[D], next: &mut [D]) {
         let p = &self.params;
         let inertia = p.mass * p.length * p.length;
-        let accel = s[0].sin() * (p.gravity / p.length) - s[1] * p.damping
-            + a[0] / inertia
-            + xi[0] * p.noise_std;
+        let accel = s[0].sin() * (p.gravity / p.length) - s[1] * p.damping + a[0] / inertia + xi[0] * p.noise_std;
         let omega = s[1] + accel * p.dt;
         next[0] = s[0] + omega * p.dt;
         next[1] = omega;

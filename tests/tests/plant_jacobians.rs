@@ -45,11 +45,7 @@ fn check_plant<S: System>(sys: &S, s: &[f64], a: &[f64], xi: &[f64]) {
         let (fp, fm) = (f(&p, a, xi), f(&mn, a, xi));
         for i in 0..n {
             let fd = (fp[i] - fm[i]) / (2.0 * eps);
-            assert!(
-                close(fd, tr.fs[i * n + j]),
-                "df{i}/ds{j}: fd {fd} vs {}",
-                tr.fs[i * n + j]
-            );
+            assert!(close(fd, tr.fs[i * n + j]), "df{i}/ds{j}: fd {fd} vs {}", tr.fs[i * n + j]);
         }
         let fd = (sys.reward(&p, a) - sys.reward(&mn, a)) / (2.0 * eps);
         assert!(close(fd, rs[j]), "dr/ds{j}: fd {fd} vs {}", rs[j]);
@@ -61,11 +57,7 @@ fn check_plant<S: System>(sys: &S, s: &[f64], a: &[f64], xi: &[f64]) {
         let (fp, fm) = (f(s, &p, xi), f(s, &mn, xi));
         for i in 0..n {
             let fd = (fp[i] - fm[i]) / (2.0 * eps);
-            assert!(
-                close(fd, tr.fa[i * m + k]),
-                "df{i}/da{k}: fd {fd} vs {}",
-                tr.fa[i * m + k]
-            );
+            assert!(close(fd, tr.fa[i * m + k]), "df{i}/da{k}: fd {fd} vs {}", tr.fa[i * m + k]);
         }
         let fd = (sys.reward(s, &p) - sys.reward(s, &mn)) / (2.0 * eps);
         assert!(close(fd, ra[k]), "dr/da{k}: fd {fd} vs {}", ra[k]);
@@ -75,11 +67,7 @@ fn check_plant<S: System>(sys: &S, s: &[f64], a: &[f64], xi: &[f64]) {
         let (fp, fm) = (f(s, a, &p), f(s, a, &mn));
         for i in 0..n {
             let fd = (fp[i] - fm[i]) / (2.0 * eps);
-            assert!(
-                close(fd, tr.fxi[i * q + l]),
-                "df{i}/dxi{l}: fd {fd} vs {}",
-                tr.fxi[i * q + l]
-            );
+            assert!(close(fd, tr.fxi[i * q + l]), "df{i}/dxi{l}: fd {fd} vs {}", tr.fxi[i * q + l]);
         }
     }
 }
