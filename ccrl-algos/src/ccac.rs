@@ -1,0 +1,268 @@
+//! CCAC: the chance-constrained actor-critic of Peng, Mu, Duan, Guan, Li
+//! and Chen, "Model-Based Actor-Critic with Chance Constraint for
+//! Stochastic System" (CDC 2021).
+//!
+//! Each iteration rolls out `M` trajectories of `N` steps through the
+//! model, estimates the joint safe probability `p_s = m / M`, updates the
+//! critic by its semi-gradient on the N-step target at `(s_0, a_0)`, and
+//! moves the actor along
+//! `grad J_r - max(1 - delta - p_s, 0) b_k grad J_c` combined by the chosen
+//! [`Weighting`]; both gradients come exactly from the adjoint pass through
+//! the dynamics ([`ccrl_core::rollout`]).
+//!
+//! # Requirements on the problem
+//! A [`System`] whose `step`, `reward` and `constraint` are differentiable
+//! almost everywhere in state and action (the gradients are taken through
+//! them); an initial distribution of the system's state dimension.
+//!
+//! # Reference
+//! Paper section III; the weightings and their known behaviour are
+//! documented on [`Weighting`].
+
+use crate::executor::StopRule;
+use crate::network::NetworkConfig;
+use crate::penalty::{PenaltySchedule, Weighting};
+use crate::record::IterationRecord;
+use crate::trainer::Trainer;
+use crate::{Error, Result};
+use ccrl_core::adam::Adam;
+use ccrl_core::initial::InitialDistribution;
+use ccrl_core::policy::{Actor, Critic};
+use ccrl_core::rng::{stream, Purpose};
+use ccrl_core::rollout::{ActorGradient, GradientRequest, Rollout, RolloutSettings};
+use ccrl_core::schedule::Schedule;
+use ccrl_core::System;
+use serde::{Deserialize, Serialize};
+
+/// Every hyper-parameter of CCAC, as an experiment file gives it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CcacConfig {
+    /// Allowed failure probability: the target is `p_s >= 1 - delta`.
+    pub delta: f64,
+    /// Trajectories per iteration `M` (paper: 8192).
+    pub trajectories: usize,
+    /// Rollout length and constraint horizon `N` (paper: 80).
+    pub horizon: usize,
+    /// Trajectories per parallel chunk; results depend on it, not on the
+    /// thread count.
+    #[serde(default = "default_chunk_size")]
+    pub chunk_size: usize,
+    /// Discount factor (paper: 0.98).
+    pub gamma: f64,
+    /// Sigmoid sharpness of the smoothed cost (paper: 10).
+    pub eta: f64,
+    /// Penalty factor schedule `b_k` (paper: min(1000 * 1.01^k, 10000)).
+    #[serde(default)]
+    pub penalty: PenaltySchedule,
+    /// How the two gradients are combined.
+    pub weighting: Weighting,
+    /// Actor hidden layers (paper: 2 x 64 ReLU).
+    #[serde(default)]
+    pub actor: NetworkConfig,
+    /// Critic hidden layers (paper: 2 x 64 ReLU).
+    #[serde(default)]
+    pub critic: NetworkConfig,
+    /// Actor learning rate per iteration (paper: 3.6e-4 decaying to 2e-5).
+    pub actor_lr: Schedule,
+    /// Critic learning rate per iteration (paper: 2e-4).
+    pub critic_lr: Schedule,
+    /// When to stop.
+    pub stop: StopRule,
+}
+
+fn default_chunk_size() -> usize {
+    256
+}
+
+impl CcacConfig {
+    /// Checks every range; errors name the field under `field`.
+    pub fn validate(&self, field: &str) -> Result<()> {
+        if !(self.delta > 0.0 && self.delta < 1.0) {
+            return Err(Error::config(format!("{field}.delta"), format!("must lie in (0, 1), got {}", self.delta)));
+        }
+        self.rollout_settings().validate().map_err(|e| match e {
+            ccrl_core::Error::Invalid { what, message } => Error::config(format!("{field}.{what}"), message),
+            other => other.into(),
+        })?;
+        self.penalty.validate(&format!("{field}.penalty"))?;
+        self.actor.validate(&format!("{field}.actor"))?;
+        self.critic.validate(&format!("{field}.critic"))?;
+        self.actor_lr
+            .validate(&format!("{field}.actor_lr"))
+            .and_then(|_| self.critic_lr.validate(&format!("{field}.critic_lr")))
+            .map_err(|e| match e {
+                ccrl_core::Error::Invalid { what, message } => Error::config(what, message),
+                other => other.into(),
+            })?;
+        self.stop.validate(&format!("{field}.stop"))
+    }
+
+    /// The rollout part of the settings.
+    pub fn rollout_settings(&self) -> RolloutSettings {
+        RolloutSettings {
+            trajectories: self.trajectories,
+            horizon: self.horizon,
+            chunk_size: self.chunk_size,
+            gamma: self.gamma,
+            eta: self.eta,
+        }
+    }
+}
+
+/// The CCAC trainer on system `S`.
+pub struct Ccac<'a, S: System> {
+    config: CcacConfig,
+    seed: u64,
+    rollout: Rollout<'a, S>,
+    actor: Actor,
+    critic: Critic,
+    actor_opt: Adam,
+    critic_opt: Adam,
+    iteration: u64,
+    step: Vec<f64>,
+    previous: Vec<f64>,
+}
+
+impl<'a, S: System> Ccac<'a, S> {
+    /// A trainer with freshly initialised networks (stream
+    /// `(seed, Init, 0, 0)`).
+    pub fn new(system: &'a S, initial: &'a InitialDistribution, config: CcacConfig, seed: u64) -> Result<Self> {
+        config.validate("algorithm")?;
+        let (n, m) = (system.state_dim(), system.action_dim());
+        let mut rng = stream(seed, Purpose::Init, 0, 0);
+        let actor = Actor::new(config.actor.build(n, m, &mut rng)?, system.action_bounds().clone())?;
+        let critic = Critic::new(config.critic.build(n + m, 1, &mut rng)?, n, m)?;
+        Self::from_parts(system, initial, config, seed, actor, critic)
+    }
+
+    /// A trainer starting from given networks.
+    pub fn from_parts(
+        system: &'a S,
+        initial: &'a InitialDistribution,
+        config: CcacConfig,
+        seed: u64,
+        actor: Actor,
+        critic: Critic,
+    ) -> Result<Self> {
+        config.validate("algorithm")?;
+        let rollout = Rollout::new(system, initial, config.rollout_settings())?;
+        let (pa, pc) = (actor.net.num_params(), critic.net.num_params());
+        Ok(Self {
+            config,
+            seed,
+            rollout,
+            actor_opt: Adam::new(pa),
+            critic_opt: Adam::new(pc),
+            actor,
+            critic,
+            iteration: 0,
+            step: vec![0.0; pa],
+            previous: Vec::with_capacity(pa.max(pc)),
+        })
+    }
+
+    /// The current policy.
+    pub fn actor(&self) -> &Actor {
+        &self.actor
+    }
+
+    /// The current critic.
+    pub fn critic(&self) -> &Critic {
+        &self.critic
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &CcacConfig {
+        &self.config
+    }
+}
+
+fn norm(x: &[f64]) -> f64 {
+    x.iter().map(|v| v * v).sum::<f64>().sqrt()
+}
+
+fn check_finite(iteration: u64, quantity: &str, values: &[f64]) -> Result<()> {
+    if values.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(Error::Diverged { iteration, quantity: quantity.into() })
+    }
+}
+
+impl<S: System> Trainer for Ccac<'_, S> {
+    fn name(&self) -> &str {
+        "CCAC"
+    }
+
+    fn iteration(&self) -> u64 {
+        self.iteration
+    }
+
+    fn next_iter(&mut self, wall_seconds: f64) -> Result<IterationRecord> {
+        let k = self.iteration;
+        let (delta, weighting, penalty) = (self.config.delta, self.config.weighting, self.config.penalty.clone());
+        let outcome = self.rollout.run_adaptive(&self.actor, &self.critic, self.seed, k, |fwd| {
+            let w = penalty.weight(k, delta, fwd.safe_probability());
+            if w > 0.0 && weighting.needs_separate() {
+                GradientRequest::Separate
+            } else {
+                let (reward, constraint) = weighting.coefficients(w);
+                GradientRequest::Combined { reward, constraint }
+            }
+        })?;
+        let p_s = outcome.safe_probability();
+        let w = penalty.weight(k, delta, p_s);
+        check_finite(k, "reward objective J_r", &[outcome.reward_objective])?;
+        check_finite(k, "critic loss", &[outcome.critic_loss])?;
+        check_finite(k, "critic gradient", &outcome.critic_gradient)?;
+
+        match &outcome.actor_gradient {
+            ActorGradient::Separate { reward, constraint } => weighting.combine(w, reward, constraint, &mut self.step),
+            ActorGradient::Combined(g) => {
+                let scale = if weighting == Weighting::Unit { 1.0 / norm(g).max(f64::MIN_POSITIVE) } else { 1.0 };
+                for (s, v) in self.step.iter_mut().zip(g) {
+                    *s = scale * v;
+                }
+            }
+            ActorGradient::None => unreachable!("a gradient is always requested"),
+        }
+        check_finite(k, "actor gradient", &self.step)?;
+        // Adam descends; the actor ascends its direction.
+        self.step.iter_mut().for_each(|s| *s = -*s);
+
+        let actor_lr = self.config.actor_lr.at(k);
+        let critic_lr = self.config.critic_lr.at(k);
+        let actor_change = update(&mut self.previous, self.actor.net.params_mut(), |p| {
+            self.actor_opt.descend(p, &self.step, actor_lr)
+        });
+        let critic_change = update(&mut self.previous, self.critic.net.params_mut(), |p| {
+            self.critic_opt.descend(p, &outcome.critic_gradient, critic_lr)
+        });
+        check_finite(k, "actor parameters", self.actor.net.params())?;
+        check_finite(k, "critic parameters", self.critic.net.params())?;
+        self.iteration += 1;
+        Ok(IterationRecord {
+            iteration: k,
+            wall_seconds,
+            safe_probability: p_s,
+            reward_objective: outcome.reward_objective,
+            constraint_objective: outcome.constraint_objective,
+            penalty_factor: penalty.factor(k),
+            penalty_weight: w,
+            critic_loss: outcome.critic_loss,
+            actor_lr,
+            critic_lr,
+            update_size: actor_change.max(critic_change),
+        })
+    }
+}
+
+/// Applies `apply` to `params` and returns the relative size of the change.
+fn update(previous: &mut Vec<f64>, params: &mut [f64], apply: impl FnOnce(&mut [f64])) -> f64 {
+    previous.clear();
+    previous.extend_from_slice(params);
+    apply(params);
+    let diff: f64 = params.iter().zip(previous.iter()).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
+    diff / norm(previous).max(f64::MIN_POSITIVE)
+}

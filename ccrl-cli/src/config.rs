@@ -1,0 +1,140 @@
+//! Experiment files: the RON form a user writes, and its validation.
+
+use anyhow::{Context, Result};
+use ccrl_algos::ccac::CcacConfig;
+use ccrl_core::initial::InitialDistribution;
+use ccrl_core::System;
+use ccrl_systems::SystemSpec;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// One experiment: a plant, where it starts, an algorithm with all its
+/// hyper-parameters, how to evaluate the result, and a seed.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentConfig {
+    /// Name of the experiment; the default output folder is `results/<name>/`.
+    pub name: String,
+    /// Seed of every random stream (initialisation, training, evaluation).
+    #[serde(default)]
+    pub seed: u64,
+    /// The plant, by registry name with its parameters.
+    pub system: SystemSpec,
+    /// Distribution of the initial state.
+    pub initial: InitialDistribution,
+    /// The training algorithm.
+    pub algorithm: AlgorithmConfig,
+    /// Monte Carlo evaluation after training.
+    #[serde(default)]
+    pub evaluation: EvaluationConfig,
+}
+
+/// The algorithm and its settings.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum AlgorithmConfig {
+    /// Chance-constrained actor-critic.
+    Ccac(CcacConfig),
+}
+
+impl AlgorithmConfig {
+    /// The name reports use.
+    pub fn name(&self) -> &'static str {
+        match self {
+            AlgorithmConfig::Ccac(_) => "CCAC",
+        }
+    }
+
+    /// `delta` of the chance constraint.
+    pub fn delta(&self) -> f64 {
+        match self {
+            AlgorithmConfig::Ccac(c) => c.delta,
+        }
+    }
+
+    /// Constraint horizon `N`.
+    pub fn horizon(&self) -> usize {
+        match self {
+            AlgorithmConfig::Ccac(c) => c.horizon,
+        }
+    }
+
+    /// Discount factor.
+    pub fn gamma(&self) -> f64 {
+        match self {
+            AlgorithmConfig::Ccac(c) => c.gamma,
+        }
+    }
+}
+
+/// How a trained policy is evaluated (SPEC section 5).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EvaluationConfig {
+    /// Fresh trajectories for the safe probability.
+    pub trajectories: usize,
+    /// Steps of the joint constraint; `None` uses the algorithm's horizon N.
+    pub horizon: Option<usize>,
+    /// Steps of the long rollouts for the discounted reward.
+    pub reward_steps: usize,
+    /// Trajectories for the discounted reward.
+    pub reward_trajectories: usize,
+    /// Trajectories per parallel chunk.
+    pub chunk_size: usize,
+}
+
+impl Default for EvaluationConfig {
+    fn default() -> Self {
+        Self { trajectories: 100_000, horizon: None, reward_steps: 500, reward_trajectories: 10_000, chunk_size: 1000 }
+    }
+}
+
+impl ExperimentConfig {
+    /// Parses RON text; `origin` names the file in messages, which carry the
+    /// parser's line and column.
+    pub fn parse(text: &str, origin: &str) -> Result<Self> {
+        let config: Self = ron::Options::default()
+            .from_str(text)
+            .map_err(|e| anyhow::anyhow!("{origin}:{}:{}: {}", e.span.start.line, e.span.start.col, e.code))?;
+        config.validate().with_context(|| format!("{origin}: invalid experiment"))?;
+        Ok(config)
+    }
+
+    /// Reads and parses an experiment file.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+        Self::parse(&text, &path.display().to_string())
+    }
+
+    /// Checks everything the parser cannot: ranges, and that the parts fit
+    /// the plant.
+    pub fn validate(&self) -> Result<()> {
+        if self.name.trim().is_empty() || self.name.contains(['/', '\\']) {
+            anyhow::bail!("name: must be non-empty and contain no path separators, got {:?}", self.name);
+        }
+        let system = self.system.build().context("system")?;
+        self.initial.validate(system.state_dim()).context("initial")?;
+        match &self.algorithm {
+            AlgorithmConfig::Ccac(c) => c.validate("algorithm")?,
+        }
+        let e = &self.evaluation;
+        for (field, v) in [
+            ("evaluation.trajectories", e.trajectories),
+            ("evaluation.reward_steps", e.reward_steps),
+            ("evaluation.reward_trajectories", e.reward_trajectories),
+            ("evaluation.chunk_size", e.chunk_size),
+        ] {
+            if v == 0 {
+                anyhow::bail!("{field}: must be at least 1");
+            }
+        }
+        if e.horizon == Some(0) {
+            anyhow::bail!("evaluation.horizon: must be at least 1");
+        }
+        Ok(())
+    }
+
+    /// The experiment as RON text (what is saved next to the results).
+    pub fn to_ron(&self) -> Result<String> {
+        Ok(ron::ser::to_string_pretty(self, ron::ser::PrettyConfig::default())?)
+    }
+}

@@ -1,0 +1,47 @@
+//! The training progress bar.
+
+use ccrl_algos::observer::{Observer, StopReason};
+use ccrl_algos::record::IterationRecord;
+use indicatif::{ProgressBar, ProgressStyle};
+
+/// Observer showing iteration, safe probability, reward estimate, penalty
+/// weight and ETA on standard error (hidden when it is not a terminal).
+pub struct Progress {
+    bar: ProgressBar,
+    delta: f64,
+}
+
+impl Progress {
+    /// A bar for a run with threshold `1 - delta`.
+    pub fn new(delta: f64) -> Self {
+        Self { bar: ProgressBar::hidden(), delta }
+    }
+}
+
+impl Observer for Progress {
+    fn observe_init(&mut self, max_iterations: u64) -> ccrl_algos::Result<()> {
+        self.bar = ProgressBar::new(max_iterations);
+        let style = ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} ETA {eta} | {msg}")
+            .expect("the template is valid")
+            .progress_chars("=> ");
+        self.bar.set_style(style);
+        Ok(())
+    }
+
+    fn observe_iter(&mut self, r: &IterationRecord) -> ccrl_algos::Result<()> {
+        self.bar.set_message(format!(
+            "p_s {:.4} (target {:.4})  J_r {:.2}  w {:.1}",
+            r.safe_probability,
+            1.0 - self.delta,
+            r.reward_objective,
+            r.penalty_weight
+        ));
+        self.bar.set_position(r.iteration + 1);
+        Ok(())
+    }
+
+    fn observe_final(&mut self, _reason: StopReason, _records: &[IterationRecord]) -> ccrl_algos::Result<()> {
+        self.bar.finish();
+        Ok(())
+    }
+}

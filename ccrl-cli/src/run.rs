@@ -1,0 +1,178 @@
+//! The `run` and `eval` commands.
+
+use crate::config::{AlgorithmConfig, ExperimentConfig};
+use crate::metrics::MetricsCsv;
+use crate::plot::{draw_panels, Panel, Series};
+use crate::progress::Progress;
+use crate::summary::Summary;
+use anyhow::{Context, Result};
+use ccrl_algos::ccac::Ccac;
+use ccrl_algos::executor::Executor;
+use ccrl_algos::observer::StopReason;
+use ccrl_algos::record::IterationRecord;
+use ccrl_core::evaluation::{estimate_reward, estimate_safety, SimulationSettings};
+use ccrl_core::policy::Actor;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Marks an error caused by the user's input (exit code 2).
+#[derive(Debug, thiserror::Error)]
+#[error("{0:#}")]
+pub struct InputError(anyhow::Error);
+
+const POLICY_FILE: &str = "policy.json";
+const CRITIC_FILE: &str = "critic.json";
+const EXPERIMENT_FILE: &str = "experiment.ron";
+const SUMMARY_FILE: &str = "summary.json";
+const METRICS_FILE: &str = "metrics.csv";
+
+/// `ccrl-cli run`.
+pub fn run(path: &Path, out: Option<PathBuf>, force: bool) -> Result<()> {
+    let config = ExperimentConfig::load(path).map_err(InputError)?;
+    let out = out.unwrap_or_else(|| Path::new("results").join(&config.name));
+    if out.join(SUMMARY_FILE).exists() && !force {
+        return Err(InputError(anyhow::anyhow!(
+            "{} already holds a finished run; pass --force to overwrite it or --out to choose another folder",
+            out.display()
+        ))
+        .into());
+    }
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    std::fs::write(out.join(EXPERIMENT_FILE), config.to_ron()?)?;
+    eprintln!("training {} ({}) -> {}", config.name, config.algorithm.name(), out.display());
+
+    let system = config.system.build().map_err(|e| InputError(e.into()))?;
+    let AlgorithmConfig::Ccac(ccac) = &config.algorithm;
+    let trainer = Ccac::new(&system, &config.initial, ccac.clone(), config.seed).map_err(|e| InputError(e.into()))?;
+    let mut csv = MetricsCsv::create(&out.join(METRICS_FILE))?;
+    let mut progress = Progress::new(config.algorithm.delta());
+    let outcome = Executor::new(trainer, ccac.stop.clone())
+        .add_observer(&mut progress)
+        .add_observer(&mut csv)
+        .run()
+        .context("training failed")?;
+    let actor = outcome.trainer.actor().clone();
+    write_json(&out.join(POLICY_FILE), &actor)?;
+    write_json(&out.join(CRITIC_FILE), outcome.trainer.critic())?;
+
+    let reason = match outcome.reason {
+        StopReason::MaxIterations => "max_iterations",
+        StopReason::Converged => "converged",
+    };
+    let summary = evaluate(&config, &actor, &outcome.records, reason, outcome.wall_seconds, None)?;
+    write_json(&out.join(SUMMARY_FILE), &summary)?;
+    plot_run(&config, &outcome.records, &out)?;
+    println!("{}", serde_json::to_string_pretty(&summary)?);
+    Ok(())
+}
+
+/// `ccrl-cli eval`.
+pub fn eval(dir: &Path, trajectories: Option<usize>) -> Result<()> {
+    let config = ExperimentConfig::load(&dir.join(EXPERIMENT_FILE)).map_err(InputError)?;
+    let text = std::fs::read_to_string(dir.join(POLICY_FILE))
+        .with_context(|| format!("cannot read {}", dir.join(POLICY_FILE).display()))?;
+    let actor: Actor =
+        serde_json::from_str(&text).with_context(|| format!("{}: not a policy", dir.join(POLICY_FILE).display()))?;
+    let actor = actor.validate().with_context(|| format!("{}: invalid policy", dir.join(POLICY_FILE).display()))?;
+    let records = crate::metrics::read(&dir.join(METRICS_FILE)).unwrap_or_default();
+    let previous: Option<Summary> =
+        std::fs::read_to_string(dir.join(SUMMARY_FILE)).ok().and_then(|t| serde_json::from_str(&t).ok());
+    let (reason, wall) = previous.map(|s| (s.stop_reason, s.wall_seconds)).unwrap_or(("unknown".into(), 0.0));
+    let summary = evaluate(&config, &actor, &records, &reason, wall, trajectories)?;
+    println!("{}", serde_json::to_string_pretty(&summary)?);
+    Ok(())
+}
+
+fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {
+    let text = serde_json::to_string_pretty(value)?;
+    // Write then rename, so a crash never leaves a half-written file behind.
+    let tmp = path.with_extension("json.tmp");
+    std::fs::write(&tmp, text).with_context(|| format!("cannot write {}", tmp.display()))?;
+    std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))?;
+    Ok(())
+}
+
+fn evaluate(
+    config: &ExperimentConfig,
+    actor: &Actor,
+    records: &[IterationRecord],
+    reason: &str,
+    wall_seconds: f64,
+    trajectories: Option<usize>,
+) -> Result<Summary> {
+    let system = config.system.build()?;
+    let e = &config.evaluation;
+    let horizon = e.horizon.unwrap_or(config.algorithm.horizon());
+    let trajectories = trajectories.unwrap_or(e.trajectories);
+    if trajectories == 0 {
+        return Err(InputError(anyhow::anyhow!("--trajectories: must be at least 1")).into());
+    }
+    let start = Instant::now();
+    let safety = estimate_safety(&system, actor, &config.initial, horizon, trajectories, e.chunk_size, config.seed)?;
+    let reward_settings = SimulationSettings {
+        trajectories: e.reward_trajectories,
+        steps: e.reward_steps,
+        chunk_size: e.chunk_size,
+        gamma: config.algorithm.gamma(),
+        seed: config.seed,
+    };
+    let reward = estimate_reward(&system, actor, &config.initial, &reward_settings)?;
+    let delta = config.algorithm.delta();
+    let failures = safety.trajectories - safety.safe;
+    let mut notes = Vec::new();
+    if (failures as f64) < 100.0 {
+        notes.push(format!(
+            "only {failures} unsafe trajectories in {}: the interval is wide relative to delta = {delta}; evaluate with more trajectories (--trajectories) for a sharper estimate",
+            safety.trajectories
+        ));
+    }
+    Ok(Summary {
+        experiment: config.name.clone(),
+        algorithm: config.algorithm.name().into(),
+        delta,
+        threshold: 1.0 - delta,
+        iterations: records.len() as u64,
+        stop_reason: reason.into(),
+        wall_seconds,
+        eval_seconds: start.elapsed().as_secs_f64(),
+        safe_probability: safety.probability,
+        safe_probability_ci: [safety.interval.low, safety.interval.high],
+        eval_trajectories: safety.trajectories,
+        eval_failures: failures,
+        eval_horizon: horizon,
+        discounted_reward: reward.mean,
+        discounted_reward_std_error: reward.std_error,
+        reward_steps: reward.steps,
+        reward_trajectories: reward.trajectories,
+        final_training_safe_probability: records.last().map_or(f64::NAN, |r| r.safe_probability),
+        seed: config.seed,
+        notes,
+    })
+}
+
+fn plot_run(config: &ExperimentConfig, records: &[IterationRecord], out: &Path) -> Result<()> {
+    let x: Vec<f64> = records.iter().map(|r| r.iteration as f64).collect();
+    let reward: Vec<f64> = records.iter().map(|r| r.reward_objective).collect();
+    let safe: Vec<f64> = records.iter().map(|r| r.safe_probability).collect();
+    let threshold = 1.0 - config.algorithm.delta();
+    let panels = [
+        Panel {
+            title: "Reward objective J_r",
+            x_label: "iteration",
+            y_label: "J_r (N-step return + critic)",
+            series: vec![Series { label: config.algorithm.name(), x: &x, y: &reward }],
+            bands: vec![],
+            reference: None,
+        },
+        Panel {
+            title: "Safe probability (training rollouts)",
+            x_label: "iteration",
+            y_label: "p_s",
+            series: vec![Series { label: config.algorithm.name(), x: &x, y: &safe }],
+            bands: vec![],
+            reference: Some((threshold, "threshold 1 - delta")),
+        },
+    ];
+    draw_panels(&panels, &config.name, &out.join("learning_curves.png"), &out.join("learning_curves.svg"))?;
+    Ok(())
+}

@@ -1,0 +1,166 @@
+//! End-to-end: `ccrl-cli run` and `ccrl-cli eval` on a tiny experiment,
+//! checking that every output parses and agrees with the others.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+const TINY: &str = r#"
+// A tiny CCAC run: small enough for a test, same shape as the shipped files.
+(
+    name: "tiny",
+    seed: 7,
+    system: CarFollowing(()),
+    initial: UniformBox(low: [4.0, 5.0, 5.0], high: [6.0, 7.0, 7.0]),
+    algorithm: Ccac((
+        delta: 0.1,
+        trajectories: 256,
+        horizon: 20,
+        chunk_size: 64,
+        gamma: 0.98,
+        eta: 10.0,
+        weighting: Relative,
+        actor: (hidden: [16, 16], activation: Relu),
+        critic: (hidden: [16, 16], activation: Relu),
+        actor_lr: Exponential(start: 1e-3, end: 1e-4, iterations: 30),
+        critic_lr: Constant(1e-3),
+        stop: (max_iterations: 30),
+    )),
+    evaluation: (trajectories: 2000, reward_steps: 100, reward_trajectories: 500, chunk_size: 250),
+)
+"#;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_ccrl-cli"))
+}
+
+fn temp_dir(tag: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("ccrl-cli-test-{tag}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+fn read_json(path: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()
+}
+
+#[test]
+fn run_writes_consistent_outputs_and_eval_reproduces_them() {
+    let dir = temp_dir("run");
+    let exp = dir.join("tiny.ron");
+    std::fs::write(&exp, TINY).unwrap();
+    let out = dir.join("out");
+    let status = bin().arg("run").arg(&exp).arg("--out").arg(&out).output().unwrap();
+    assert!(status.status.success(), "run failed: {}", String::from_utf8_lossy(&status.stderr));
+
+    // metrics.csv: a header and one row per iteration, all numbers.
+    let csv = std::fs::read_to_string(out.join("metrics.csv")).unwrap();
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    for col in [
+        "iteration",
+        "wall_seconds",
+        "safe_probability",
+        "reward_objective",
+        "constraint_objective",
+        "penalty_weight",
+        "critic_loss",
+        "actor_lr",
+    ] {
+        assert!(header.contains(&col), "missing column {col}");
+    }
+    let rows: Vec<Vec<f64>> = lines.map(|l| l.split(',').map(|f| f.parse::<f64>().unwrap()).collect()).collect();
+    assert_eq!(rows.len(), 30);
+    for (i, r) in rows.iter().enumerate() {
+        assert_eq!(r[0], i as f64);
+        assert!((0.0..=1.0).contains(&r[2]));
+        assert!(r.iter().all(|v| v.is_finite()));
+    }
+    // The penalty weight is zero exactly when the training p_s meets the threshold.
+    let (ps_col, w_col) = (2, header.iter().position(|c| *c == "penalty_weight").unwrap());
+    for r in &rows {
+        assert_eq!(r[w_col] == 0.0, r[ps_col] >= 0.9, "row {r:?}");
+    }
+
+    // summary.json: required keys, consistent with metrics and itself.
+    let s = read_json(&out.join("summary.json"));
+    for key in [
+        "experiment",
+        "algorithm",
+        "delta",
+        "iterations",
+        "wall_seconds",
+        "safe_probability",
+        "safe_probability_ci",
+        "eval_trajectories",
+        "discounted_reward",
+    ] {
+        assert!(s.get(key).is_some(), "summary lacks {key}");
+    }
+    assert_eq!(s["experiment"], "tiny");
+    assert_eq!(s["algorithm"], "CCAC");
+    assert_eq!(s["iterations"], 30);
+    assert_eq!(s["eval_trajectories"], 2000);
+    let p = s["safe_probability"].as_f64().unwrap();
+    let ci: Vec<f64> = s["safe_probability_ci"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    assert!(ci[0] <= p && p <= ci[1] && ci[1] - ci[0] < 0.1, "{p} {ci:?}");
+    let last_ps = rows.last().unwrap()[ps_col];
+    assert_eq!(s["final_training_safe_probability"].as_f64().unwrap(), last_ps);
+    assert!(s["wall_seconds"].as_f64().unwrap() >= rows.last().unwrap()[1]);
+    assert!(s["discounted_reward"].as_f64().unwrap().is_finite());
+
+    // The policy loads back, and the plots are real PNG and SVG files.
+    let policy = read_json(&out.join("policy.json"));
+    assert!(policy.get("net").is_some() && policy.get("bounds").is_some());
+    let png = std::fs::read(out.join("learning_curves.png")).unwrap();
+    assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n");
+    let svg = std::fs::read_to_string(out.join("learning_curves.svg")).unwrap();
+    assert!(svg.contains("<svg"));
+
+    // eval re-evaluates the saved policy: same seed, same sample, same answer.
+    let ev = bin().arg("eval").arg(&out).output().unwrap();
+    assert!(ev.status.success(), "eval failed: {}", String::from_utf8_lossy(&ev.stderr));
+    let e: serde_json::Value = serde_json::from_slice(&ev.stdout).unwrap();
+    assert_eq!(e["safe_probability"], s["safe_probability"]);
+    assert_eq!(e["discounted_reward"], s["discounted_reward"]);
+    let ev = bin().arg("eval").arg(&out).args(["--trajectories", "500"]).output().unwrap();
+    let e: serde_json::Value = serde_json::from_slice(&ev.stdout).unwrap();
+    assert_eq!(e["eval_trajectories"], 500);
+
+    // A finished run is not overwritten without --force.
+    let again = bin().arg("run").arg(&exp).arg("--out").arg(&out).output().unwrap();
+    assert_eq!(again.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&again.stderr).contains("--force"));
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn bad_input_exits_with_code_2_and_names_the_problem() {
+    let dir = temp_dir("bad");
+    let cases = [
+        (TINY.replace("delta: 0.1", "delta: 1.5"), "algorithm.delta"),
+        (TINY.replace("trajectories: 256", "trajectories: 0"), "trajectories"),
+        (TINY.replace("eta: 10.0,", "eta: 10.0, colour: 3,"), "colour"),
+        (TINY.replace("CarFollowing(())", "Bicycle(())"), "Bicycle"),
+        (
+            TINY.replace(
+                "hidden: [16, 16], activation: Relu),\n        critic",
+                "hidden: [16, 0], activation: Relu),\n        critic",
+            ),
+            "actor.hidden[1]",
+        ),
+        (TINY.replace("low: [4.0, 5.0, 5.0]", "low: [4.0, 5.0]"), "initial"),
+        (TINY.replace("start: 1e-3", "start: -1e-3"), "actor_lr.start"),
+        (TINY[..200].to_string(), "tiny.ron:"),
+    ];
+    for (i, (text, needle)) in cases.iter().enumerate() {
+        let exp = dir.join("tiny.ron");
+        std::fs::write(&exp, text).unwrap();
+        let out = bin().arg("run").arg(&exp).arg("--out").arg(dir.join(format!("o{i}"))).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "case {i}: {err}");
+        assert!(err.contains(needle), "case {i}: {needle:?} not in {err}");
+        assert!(!err.contains("panicked"), "case {i}: {err}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
