@@ -44,12 +44,12 @@ fn check(activation: Activation, sizes: Vec<usize>, rows: usize, seed: u64, tol:
         assert!((fd - dx[i]).abs() <= tol * (1.0 + fd.abs()), "input {i}: fd {fd} vs {}", dx[i]);
     }
     // Every parameter.
-    for p in 0..net.num_params() {
+    for (p, &exact) in grad.iter().enumerate() {
         let (mut np, mut nn) = (net.clone(), net.clone());
         np.params_mut()[p] += h;
         nn.params_mut()[p] -= h;
         let fd = (loss(&np, &x, rows, &c) - loss(&nn, &x, rows, &c)) / (2.0 * h);
-        assert!((fd - grad[p]).abs() <= tol * (1.0 + fd.abs()), "param {p}: fd {fd} vs {}", grad[p]);
+        assert!((fd - exact).abs() <= tol * (1.0 + fd.abs()), "param {p}: fd {fd} vs {exact}");
     }
 }
 

@@ -127,15 +127,15 @@ mod tests {
     #[test]
     fn matches_the_paper_matrices() {
         let p = CarFollowing::paper();
-        let s = [5.0, 6.0, 6.0];
-        let mut next = [0.0; 3];
+        let s = [5.0f64, 6.0, 6.0];
+        let mut next = [0.0f64; 3];
         p.step(&s, &[1.0], &[0.5], &mut next);
         // A s + B a + D xi with T = 0.1.
         let expect = [5.0 + 0.1, 6.0, -0.5 + 0.6 + 6.0 + 0.05];
         for (x, e) in next.iter().zip(expect) {
             assert!((x - e).abs() < 1e-12, "{next:?}");
         }
-        assert!((p.reward(&s, &[0.0]) - (1.0 - 0.3)).abs() < 1e-12);
+        assert!((p.reward(&s, &[0.0]) - (1.0f64 - 0.3)).abs() < 1e-12);
         assert_eq!(p.constraint(&s), -4.0);
         assert_eq!(p.action_bounds().low(), &[-4.0]);
         assert_eq!(p.action_bounds().high(), &[3.0]);

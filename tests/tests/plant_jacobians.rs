@@ -52,6 +52,7 @@ fn check_plant<S: System>(sys: &S, s: &[f64], a: &[f64], xi: &[f64]) {
         let fd = (sys.constraint(&p) - sys.constraint(&mn)) / (2.0 * eps);
         assert!(close(fd, hs[j]), "dh/ds{j}: fd {fd} vs {}", hs[j]);
     }
+    #[allow(clippy::needless_range_loop)]
     for k in 0..m {
         let (p, mn) = (bump(a, k, eps), bump(a, k, -eps));
         let (fp, fm) = (f(s, &p, xi), f(s, &mn, xi));
