@@ -70,6 +70,7 @@ fn objectives(sys: &Wobbly, init: &InitialDistribution, actor: &Actor, critic: &
 }
 
 fn check(seed: u64, activation: Activation, tol: f64) {
+    let kinks = activation == Activation::Relu;
     let (sys, init, actor, critic) = setup(seed, activation);
     let mut rollout = Rollout::new(&sys, &init, settings()).unwrap();
     let out = rollout.run(&actor, &critic, 11, 4, GradientRequest::Separate).unwrap();
@@ -86,22 +87,32 @@ fn check(seed: u64, activation: Activation, tol: f64) {
     let mut rng = stream(seed, Purpose::Other, 1, 0);
     for _ in 0..3 {
         let dir: Vec<f64> = (0..actor.net.num_params()).map(|_| 2.0 * rng.random::<f64>() - 1.0).collect();
-        let h = 1e-5;
-        let shifted = |sign: f64| {
+        let h = 1e-6;
+        let at = |step: f64| {
             let mut a = actor.clone();
             for (p, d) in a.net.params_mut().iter_mut().zip(&dir) {
-                *p += sign * h * d;
+                *p += step * d;
             }
             objectives(&sys, &init, &a, &critic)
         };
-        let (rp, cp) = shifted(1.0);
-        let (rn, cn) = shifted(-1.0);
-        let fd_r = (rp - rn) / (2.0 * h);
-        let fd_c = (cp - cn) / (2.0 * h);
+        let (r0, c0) = at(0.0);
+        let (rp, cp) = at(h);
+        let (rn, cn) = at(-h);
         let an_r: f64 = reward.iter().zip(&dir).map(|(g, d)| g * d).sum();
         let an_c: f64 = constraint.iter().zip(&dir).map(|(g, d)| g * d).sum();
-        assert!((fd_r - an_r).abs() <= tol * (1.0 + fd_r.abs()), "J_r: fd {fd_r} vs adjoint {an_r}");
-        assert!((fd_c - an_c).abs() <= tol * (1.0 + fd_c.abs()), "J_c: fd {fd_c} vs adjoint {an_c}");
+        for (what, an, plus, zero, minus) in [("J_r", an_r, rp, r0, rn), ("J_c", an_c, cp, c0, cn)] {
+            let central = (plus - minus) / (2.0 * h);
+            // A ReLU kink inside (-h, h) spoils the central difference; the
+            // adjoint is then the derivative of the linear piece theta lies
+            // on, which the one-sided difference away from the kink matches.
+            let forward = (plus - zero) / h;
+            let backward = (zero - minus) / h;
+            let ok = |fd: f64, tol: f64| (fd - an).abs() <= tol * (1.0 + fd.abs());
+            assert!(
+                ok(central, tol) || (kinks && (ok(forward, 1e-4) || ok(backward, 1e-4))),
+                "{what}: central {central}, forward {forward}, backward {backward} vs adjoint {an}"
+            );
+        }
     }
 }
 
@@ -115,11 +126,11 @@ proptest! {
         check(seed, Activation::Tanh, 1e-6);
     }
 
-    /// ReLU networks: same property; the tolerance allows for the rare kink
-    /// crossed inside the finite-difference step.
+    /// ReLU networks: same property, one-sided differences standing in
+    /// where a kink falls inside the finite-difference step.
     #[test]
     fn rollout_gradients_match_finite_differences_relu(seed in any::<u64>()) {
-        check(seed, Activation::Relu, 1e-4);
+        check(seed, Activation::Relu, 1e-6);
     }
 }
 
@@ -138,4 +149,11 @@ fn one_and_two_threads_give_identical_results() {
     let (one, two) = (run(1), run(2));
     assert_eq!(one, two);
     assert_eq!(one.safe.len(), 13);
+}
+
+/// A seed whose finite-difference step crosses a ReLU kink (found by
+/// proptest): the one-sided differences must carry it.
+#[test]
+fn relu_kink_inside_the_step_is_tolerated() {
+    check(7_255_148_083_722_893_879, Activation::Relu, 1e-6);
 }
