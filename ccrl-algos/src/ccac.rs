@@ -30,6 +30,7 @@ use ccrl_core::initial::InitialDistribution;
 use ccrl_core::policy::{Actor, Critic};
 use ccrl_core::rng::{stream, Purpose};
 use ccrl_core::rollout::{ActorGradient, GradientRequest, Rollout, RolloutSettings};
+use ccrl_core::scalar::Precision;
 use ccrl_core::schedule::Schedule;
 use ccrl_core::System;
 use serde::{Deserialize, Serialize};
@@ -52,6 +53,10 @@ pub struct CcacConfig {
     pub gamma: f64,
     /// Sigmoid sharpness of the smoothed cost (paper: 10).
     pub eta: f64,
+    /// Number type of the actor's batched passes in the rollout (`F32`
+    /// about halves the time; the plant, adjoint and weights stay f64).
+    #[serde(default)]
+    pub precision: Precision,
     /// Penalty factor schedule `b_k` (paper: min(1000 * 1.01^k, 10000)).
     #[serde(default)]
     pub penalty: PenaltySchedule,
@@ -106,6 +111,7 @@ impl CcacConfig {
             chunk_size: self.chunk_size,
             gamma: self.gamma,
             eta: self.eta,
+            precision: self.precision,
         }
     }
 }

@@ -7,6 +7,7 @@ use ccrl_core::mlp::Mlp;
 use ccrl_core::policy::{Actor, Critic};
 use ccrl_core::rng::{stream, Purpose};
 use ccrl_core::rollout::{GradientRequest, Rollout, RolloutSettings};
+use ccrl_core::scalar::Precision;
 use ccrl_core::System;
 use ccrl_systems::CarFollowing;
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -25,27 +26,25 @@ fn rollout(c: &mut Criterion) {
     let init = InitialDistribution::UniformBox { low: vec![4.0, 5.0, 5.0], high: vec![6.0, 7.0, 7.0] };
     let (actor, critic) = nets(&sys);
     let chunk = std::env::var("CCRL_BENCH_CHUNK").ok().and_then(|s| s.parse().ok()).unwrap_or(256);
-    let settings = RolloutSettings { trajectories: 8192, horizon: 80, chunk_size: chunk, gamma: 0.98, eta: 10.0 };
-    let mut engine = Rollout::new(&sys, &init, settings).unwrap();
     let mut group = c.benchmark_group("rollout_m8192_n80");
     group.sample_size(10);
-    for threads in [1usize, 2] {
-        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
-        group.bench_function(format!("combined_gradient_{threads}_threads"), |b| {
-            b.iter(|| {
-                pool.install(|| {
-                    engine
-                        .run(&actor, &critic, 1, 0, GradientRequest::Combined { reward: 1.0, constraint: -0.5 })
-                        .unwrap()
-                })
-            })
-        });
-        group.bench_function(format!("separate_gradients_{threads}_threads"), |b| {
-            b.iter(|| pool.install(|| engine.run(&actor, &critic, 1, 0, GradientRequest::Separate).unwrap()))
-        });
-        group.bench_function(format!("forward_only_{threads}_threads"), |b| {
-            b.iter(|| pool.install(|| engine.run(&actor, &critic, 1, 0, GradientRequest::None).unwrap()))
-        });
+    for (tag, precision) in [("f64", Precision::F64), ("f32", Precision::F32)] {
+        let settings =
+            RolloutSettings { trajectories: 8192, horizon: 80, chunk_size: chunk, gamma: 0.98, eta: 10.0, precision };
+        let mut engine = Rollout::new(&sys, &init, settings).unwrap();
+        for threads in [1usize, 2] {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            let combined = GradientRequest::Combined { reward: 1.0, constraint: -0.5 };
+            group.bench_function(format!("{tag}_combined_gradient_{threads}_threads"), |b| {
+                b.iter(|| pool.install(|| engine.run(&actor, &critic, 1, 0, combined).unwrap()))
+            });
+            group.bench_function(format!("{tag}_separate_gradients_{threads}_threads"), |b| {
+                b.iter(|| pool.install(|| engine.run(&actor, &critic, 1, 0, GradientRequest::Separate).unwrap()))
+            });
+            group.bench_function(format!("{tag}_forward_only_{threads}_threads"), |b| {
+                b.iter(|| pool.install(|| engine.run(&actor, &critic, 1, 0, GradientRequest::None).unwrap()))
+            });
+        }
     }
     group.finish();
 }

@@ -23,6 +23,28 @@ pub struct Transition {
     pub fxi: Vec<f64>,
 }
 
+/// What the adjoint recursion needs at one step, filled by
+/// [`JacobianWorkspace::local`]; matrices row-major.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LocalDerivatives {
+    /// `f(s, a, xi)`.
+    pub next: Vec<f64>,
+    /// `df/ds`, `n x n`.
+    pub fs: Vec<f64>,
+    /// `df/da`, `n x m`.
+    pub fa: Vec<f64>,
+    /// `r(s, a)` (when asked for).
+    pub reward: f64,
+    /// `dr/ds` (when asked for).
+    pub rs: Vec<f64>,
+    /// `dr/da` (when asked for).
+    pub ra: Vec<f64>,
+    /// `h(s)` (when asked for).
+    pub constraint: f64,
+    /// `dh/ds` (when asked for).
+    pub hs: Vec<f64>,
+}
+
 /// Scratch space for dual-number evaluations of one system.
 #[derive(Debug, Clone)]
 pub struct JacobianWorkspace {
@@ -51,6 +73,70 @@ impl JacobianWorkspace {
             fs: vec![0.0; self.n * self.n],
             fa: vec![0.0; self.n * self.m],
             fxi: vec![0.0; self.n * self.q],
+        }
+    }
+
+    /// An empty [`LocalDerivatives`] of the right sizes.
+    pub fn new_local(&self) -> LocalDerivatives {
+        LocalDerivatives {
+            next: vec![0.0; self.n],
+            fs: vec![0.0; self.n * self.n],
+            fa: vec![0.0; self.n * self.m],
+            reward: 0.0,
+            rs: vec![0.0; self.n],
+            ra: vec![0.0; self.m],
+            constraint: 0.0,
+            hs: vec![0.0; self.n],
+        }
+    }
+
+    /// `f` with `df/ds` and `df/da`, and when asked `r` with its gradients and
+    /// `h(s)` with its gradient, all in `n + m` dual passes: each seeded
+    /// input direction serves every function at once.
+    #[allow(clippy::too_many_arguments)]
+    pub fn local<S: System>(
+        &mut self,
+        system: &S,
+        s: &[f64],
+        a: &[f64],
+        xi: &[f64],
+        want_reward: bool,
+        want_constraint: bool,
+        out: &mut LocalDerivatives,
+    ) {
+        let (n, m) = (self.n, self.m);
+        self.load(s, a, xi);
+        for j in 0..n {
+            self.s[j].eps = 1.0;
+            system.step(&self.s, &self.a, &self.xi, &mut self.out);
+            for i in 0..n {
+                out.fs[i * n + j] = self.out[i].eps;
+            }
+            if want_reward {
+                let r = system.reward(&self.s, &self.a);
+                out.rs[j] = r.eps;
+                out.reward = r.re;
+            }
+            if want_constraint {
+                let h = system.constraint(&self.s);
+                out.hs[j] = h.eps;
+                out.constraint = h.re;
+            }
+            self.s[j].eps = 0.0;
+        }
+        for k in 0..m {
+            self.a[k].eps = 1.0;
+            system.step(&self.s, &self.a, &self.xi, &mut self.out);
+            for i in 0..n {
+                out.fa[i * m + k] = self.out[i].eps;
+            }
+            if want_reward {
+                out.ra[k] = system.reward(&self.s, &self.a).eps;
+            }
+            self.a[k].eps = 0.0;
+        }
+        for (x, d) in out.next.iter_mut().zip(&self.out) {
+            *x = d.re;
         }
     }
 

@@ -26,6 +26,7 @@ pub mod policy;
 pub mod real;
 pub mod rng;
 pub mod rollout;
+pub mod scalar;
 pub mod schedule;
 pub mod squash;
 pub mod stats;

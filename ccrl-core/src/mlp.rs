@@ -10,9 +10,9 @@
 //! matrix `W_l` (`in x out`, column-major) followed by its bias `b_l`.
 
 use crate::activation::Activation;
+use crate::scalar::{bias_activate, column_sum, scale_by_slope, NetScalar};
 use crate::{Error, Result};
-use faer::linalg::matmul::matmul;
-use faer::{Accum, MatMut, MatRef, Par};
+use faer::{MatMut, MatRef};
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
@@ -25,16 +25,17 @@ pub struct Mlp {
     params: Vec<f64>,
 }
 
-/// The hidden activations of one batch, kept for the reverse pass.
+/// The hidden activations of one batch, kept for the reverse pass, in the
+/// number type `T` the pass ran in.
 #[derive(Debug, Clone)]
-pub struct MlpTape {
+pub struct MlpTape<T = f64> {
     capacity: usize,
     rows: usize,
-    hidden: Vec<Vec<f64>>,
-    output: Vec<f64>,
+    hidden: Vec<Vec<T>>,
+    output: Vec<T>,
 }
 
-impl MlpTape {
+impl<T: NetScalar> MlpTape<T> {
     /// Rows of the batch last run forward.
     pub fn rows(&self) -> usize {
         self.rows
@@ -42,16 +43,16 @@ impl MlpTape {
 
     /// The network outputs of the last forward pass, `rows x output_dim`
     /// column-major.
-    pub fn output(&self) -> &[f64] {
+    pub fn output(&self) -> &[T] {
         &self.output[..self.rows * (self.output.len() / self.capacity)]
     }
 }
 
 /// Scratch buffers of the reverse pass.
 #[derive(Debug, Clone)]
-pub struct MlpScratch {
-    a: Vec<f64>,
-    b: Vec<f64>,
+pub struct MlpScratch<T = f64> {
+    a: Vec<T>,
+    b: Vec<T>,
 }
 
 /// Scratch for single-input evaluation ([`Mlp::forward_one`]).
@@ -159,19 +160,22 @@ impl Mlp {
         Layer { inputs, outputs, weight: offset, bias: offset + inputs * outputs }
     }
 
-    fn weight(&self, layer: &Layer) -> MatRef<'_, f64> {
-        MatRef::from_column_major_slice(&self.params[layer.weight..layer.bias], layer.inputs, layer.outputs)
+    /// The parameters converted to `T`, for [`Mlp::forward_with`] and
+    /// [`Mlp::backward_with`].
+    pub fn params_as<T: NetScalar>(&self) -> Vec<T> {
+        self.params.iter().map(|&p| T::from_f64(p)).collect()
     }
 
     /// A tape for batches of up to `capacity` rows.
-    pub fn new_tape(&self, capacity: usize) -> MlpTape {
-        let hidden = self.sizes[1..self.sizes.len() - 1].iter().map(|&w| vec![0.0; capacity * w]).collect();
-        MlpTape { capacity, rows: 0, hidden, output: vec![0.0; capacity * self.output_dim()] }
+    pub fn new_tape<T: NetScalar>(&self, capacity: usize) -> MlpTape<T> {
+        let hidden = self.sizes[1..self.sizes.len() - 1].iter().map(|&w| vec![T::default(); capacity * w]).collect();
+        MlpTape { capacity, rows: 0, hidden, output: vec![T::default(); capacity * self.output_dim()] }
     }
 
     /// Reverse-pass scratch for batches of up to `capacity` rows.
-    pub fn new_scratch(&self, capacity: usize) -> MlpScratch {
-        MlpScratch { a: vec![0.0; capacity * self.max_width()], b: vec![0.0; capacity * self.max_width()] }
+    pub fn new_scratch<T: NetScalar>(&self, capacity: usize) -> MlpScratch<T> {
+        let len = capacity * self.max_width();
+        MlpScratch { a: vec![T::default(); len], b: vec![T::default(); len] }
     }
 
     /// Scratch for [`Mlp::forward_one`].
@@ -187,6 +191,14 @@ impl Mlp {
     /// (a programming error, not user input).
     #[track_caller]
     pub fn forward(&self, x: MatRef<'_, f64>, tape: &mut MlpTape) {
+        self.forward_with(&self.params, x, tape);
+    }
+
+    /// [`Mlp::forward`] in number type `T` with parameters `params` (this
+    /// network's, converted by [`Mlp::params_as`]).
+    #[track_caller]
+    pub fn forward_with<T: NetScalar>(&self, params: &[T], x: MatRef<'_, T>, tape: &mut MlpTape<T>) {
+        assert_eq!(params.len(), self.num_params(), "parameter count");
         let rows = x.nrows();
         assert_eq!(x.ncols(), self.input_dim(), "input width");
         assert!(rows <= tape.capacity, "batch larger than tape capacity");
@@ -200,23 +212,20 @@ impl Mlp {
             } else {
                 MatRef::from_column_major_slice(&done[l - 1][..rows * layer.inputs], rows, layer.inputs)
             };
-            let out: &mut [f64] = if l == last { &mut tape.output } else { &mut rest[0] };
+            let out: &mut [T] = if l == last { &mut tape.output } else { &mut rest[0] };
             let out = &mut out[..rows * layer.outputs];
-            matmul(
+            T::gemm(
                 MatMut::from_column_major_slice_mut(out, rows, layer.outputs),
-                Accum::Replace,
+                false,
                 input,
-                self.weight(&layer),
-                1.0,
-                Par::Seq,
+                weight(params, &layer),
             );
-            let bias = &self.params[layer.bias..layer.bias + layer.outputs];
+            let bias = &params[layer.bias..layer.bias + layer.outputs];
             for (col, &b) in out.chunks_exact_mut(rows).zip(bias) {
                 if l == last {
                     col.iter_mut().for_each(|v| *v += b);
                 } else {
-                    let act = self.activation;
-                    col.iter_mut().for_each(|v| *v = act.apply(*v + b));
+                    bias_activate(col, b, self.activation);
                 }
             }
         }
@@ -234,10 +243,28 @@ impl Mlp {
         x: MatRef<'_, f64>,
         tape: &MlpTape,
         d_out: &[f64],
-        mut grad: Option<&mut [f64]>,
+        grad: Option<&mut [f64]>,
         d_x: Option<&mut [f64]>,
         scratch: &mut MlpScratch,
     ) {
+        self.backward_with(&self.params, x, tape, d_out, grad, d_x, scratch);
+    }
+
+    /// [`Mlp::backward`] in number type `T`, with the parameters given to
+    /// the matching [`Mlp::forward_with`].
+    #[track_caller]
+    #[allow(clippy::too_many_arguments)]
+    pub fn backward_with<T: NetScalar>(
+        &self,
+        params: &[T],
+        x: MatRef<'_, T>,
+        tape: &MlpTape<T>,
+        d_out: &[T],
+        mut grad: Option<&mut [T]>,
+        d_x: Option<&mut [T]>,
+        scratch: &mut MlpScratch<T>,
+    ) {
+        assert_eq!(params.len(), self.num_params(), "parameter count");
         let rows = tape.rows;
         assert_eq!(x.nrows(), rows, "input rows differ from the recorded batch");
         assert_eq!(d_out.len(), rows * self.output_dim(), "output cotangent size");
@@ -257,45 +284,36 @@ impl Mlp {
             };
             if let Some(g) = grad.as_deref_mut() {
                 let (gw, gb) = g[layer.weight..layer.bias + layer.outputs].split_at_mut(layer.inputs * layer.outputs);
-                matmul(
+                T::gemm(
                     MatMut::from_column_major_slice_mut(gw, layer.inputs, layer.outputs),
-                    Accum::Add,
+                    true,
                     input.transpose(),
                     delta,
-                    1.0,
-                    Par::Seq,
                 );
                 for (b, col) in gb.iter_mut().zip(scratch.a[..rows * layer.outputs].chunks_exact(rows)) {
-                    *b += col.iter().sum::<f64>();
+                    *b += column_sum(col);
                 }
             }
             if l == 0 {
                 if let Some(dx) = d_x.as_deref_mut() {
                     assert_eq!(dx.len(), rows * layer.inputs, "input cotangent size");
-                    matmul(
+                    T::gemm(
                         MatMut::from_column_major_slice_mut(dx, rows, layer.inputs),
-                        Accum::Replace,
+                        false,
                         delta,
-                        self.weight(&layer).transpose(),
-                        1.0,
-                        Par::Seq,
+                        weight(params, &layer).transpose(),
                     );
                 }
                 break;
             }
             let below = &mut scratch.b[..rows * layer.inputs];
-            matmul(
+            T::gemm(
                 MatMut::from_column_major_slice_mut(below, rows, layer.inputs),
-                Accum::Replace,
+                false,
                 delta,
-                self.weight(&layer).transpose(),
-                1.0,
-                Par::Seq,
+                weight(params, &layer).transpose(),
             );
-            let act = self.activation;
-            for (d, &y) in below.iter_mut().zip(&tape.hidden[l - 1][..rows * layer.inputs]) {
-                *d *= act.derivative_from_output(y);
-            }
+            scale_by_slope(below, &tape.hidden[l - 1][..rows * layer.inputs], self.activation);
             std::mem::swap(&mut scratch.a, &mut scratch.b);
         }
     }
@@ -317,6 +335,11 @@ impl Mlp {
             std::mem::swap(&mut scratch.a, &mut scratch.b);
         }
     }
+}
+
+/// The weight matrix of `layer` inside a flat parameter vector.
+fn weight<'p, T: NetScalar>(params: &'p [T], layer: &Layer) -> MatRef<'p, T> {
+    MatRef::from_column_major_slice(&params[layer.weight..layer.bias], layer.inputs, layer.outputs)
 }
 
 /// Dot product with four independent accumulators so the compiler can keep

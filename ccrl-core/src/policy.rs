@@ -2,6 +2,7 @@
 
 use crate::bounds::ActionBounds;
 use crate::mlp::{Mlp, MlpOneScratch, MlpTape};
+use crate::scalar::NetScalar;
 use crate::squash::TanhSquash;
 use crate::{Error, Result};
 use faer::MatRef;
@@ -66,12 +67,12 @@ impl Actor {
     }
 
     /// Squashes the raw outputs in `tape` into `actions` (column-major).
-    pub fn squash_outputs(&self, tape: &MlpTape, actions: &mut [f64]) {
+    pub fn squash_outputs<T: NetScalar>(&self, tape: &MlpTape<T>, actions: &mut [f64]) {
         let rows = tape.rows();
         let squash = self.squash();
         for (k, (dst, raw)) in actions.chunks_exact_mut(rows).zip(tape.output().chunks_exact(rows)).enumerate() {
             for (a, z) in dst.iter_mut().zip(raw) {
-                *a = squash.apply(k, *z);
+                *a = squash.apply(k, z.to_f64());
             }
         }
     }

@@ -23,10 +23,11 @@
 //! seed gives bit-identical results on any number of threads.
 
 use crate::initial::InitialDistribution;
-use crate::jacobian::JacobianWorkspace;
+use crate::jacobian::{JacobianWorkspace, LocalDerivatives};
 use crate::mlp::{MlpScratch, MlpTape};
 use crate::policy::{Actor, Critic};
 use crate::rng::{stream, Purpose};
+use crate::scalar::{NetScalar, Precision};
 use crate::{Error, Result, System};
 use faer::MatRef;
 use rayon::prelude::*;
@@ -44,6 +45,8 @@ pub struct RolloutSettings {
     pub gamma: f64,
     /// Sigmoid sharpness `eta` of the smoothed constraint cost.
     pub eta: f64,
+    /// Number type of the actor's batched passes.
+    pub precision: Precision,
 }
 
 impl RolloutSettings {
@@ -144,8 +147,21 @@ struct Head {
 /// widths)` bytes.
 pub struct Rollout<'a, S: System> {
     ctx: Context<'a, S>,
-    workspaces: Vec<Workspace>,
+    double: Workspaces<f64>,
+    single: Workspaces<f32>,
+}
+
+/// The per-chunk workspaces of one precision, and the network shapes they
+/// were made for.
+struct Workspaces<T> {
+    chunks: Vec<Workspace<T>>,
     shapes: (Vec<usize>, Vec<usize>),
+}
+
+impl<T> Default for Workspaces<T> {
+    fn default() -> Self {
+        Self { chunks: Vec::new(), shapes: (Vec::new(), Vec::new()) }
+    }
 }
 
 /// What the forward phase measured, handed to the caller before it picks
@@ -176,7 +192,7 @@ struct Context<'a, S: System> {
 }
 
 /// Everything one chunk needs, allocated once per worker and reused.
-struct Workspace {
+struct Workspace<T> {
     cap: usize,
     n: usize,
     m: usize,
@@ -184,8 +200,10 @@ struct Workspace {
     states: Vec<f64>,
     actions: Vec<f64>,
     noise: Vec<f64>,
-    tapes: Vec<MlpTape>,
-    actor_scratch: MlpScratch,
+    states_t: Vec<T>,
+    params_t: Vec<T>,
+    tapes: Vec<MlpTape<T>>,
+    actor_scratch: MlpScratch<T>,
     critic_in0: Vec<f64>,
     critic_in_n: Vec<f64>,
     critic_tape0: MlpTape,
@@ -196,27 +214,25 @@ struct Workspace {
     safe: Vec<bool>,
     lam: Vec<Vec<f64>>,
     g: Vec<Vec<f64>>,
-    dx: Vec<f64>,
+    g_t: Vec<T>,
+    dx: Vec<T>,
     dq: Vec<f64>,
     dout: Vec<f64>,
     jac: JacobianWorkspace,
     s: Vec<f64>,
     a: Vec<f64>,
     next: Vec<f64>,
-    fs: Vec<f64>,
-    fa: Vec<f64>,
-    rs: Vec<f64>,
-    ra: Vec<f64>,
+    local: LocalDerivatives,
     hs: Vec<f64>,
     lam_new: Vec<f64>,
     rows: usize,
     reward_sum: f64,
     critic_loss_sum: f64,
     critic_grad: Vec<f64>,
-    head_grads: Vec<Vec<f64>>,
+    head_grads: Vec<Vec<T>>,
 }
 
-impl Workspace {
+impl<T: NetScalar> Workspace<T> {
     fn new<S: System>(system: &S, actor: &Actor, critic: &Critic, cap: usize, horizon: usize) -> Self {
         let (n, m, q) = (system.state_dim(), system.action_dim(), system.noise_dim());
         Self {
@@ -227,6 +243,8 @@ impl Workspace {
             states: vec![0.0; (horizon + 1) * cap * n],
             actions: vec![0.0; (horizon + 1) * cap * m],
             noise: vec![0.0; horizon * cap * q],
+            states_t: vec![T::default(); (horizon + 1) * cap * n],
+            params_t: Vec::with_capacity(actor.net.num_params()),
             tapes: (0..=horizon).map(|_| actor.net.new_tape(cap)).collect(),
             actor_scratch: actor.net.new_scratch(cap),
             critic_in0: vec![0.0; cap * (n + m)],
@@ -239,24 +257,22 @@ impl Workspace {
             safe: vec![true; cap],
             lam: vec![vec![0.0; cap * n]; 2],
             g: vec![vec![0.0; cap * m]; 2],
-            dx: vec![0.0; cap * n],
+            g_t: vec![T::default(); cap * m],
+            dx: vec![T::default(); cap * n],
             dq: vec![0.0; cap * (n + m)],
             dout: vec![0.0; cap],
             jac: JacobianWorkspace::new(system),
             s: vec![0.0; n],
             a: vec![0.0; m],
             next: vec![0.0; n],
-            fs: vec![0.0; n * n],
-            fa: vec![0.0; n * m],
-            rs: vec![0.0; n],
-            ra: vec![0.0; m],
+            local: JacobianWorkspace::new(system).new_local(),
             hs: vec![0.0; n],
             lam_new: vec![0.0; n],
             rows: 0,
             reward_sum: 0.0,
             critic_loss_sum: 0.0,
             critic_grad: vec![0.0; critic.net.num_params()],
-            head_grads: vec![vec![0.0; actor.net.num_params()]; 2],
+            head_grads: vec![vec![T::default(); actor.net.num_params()]; 2],
         }
     }
 
@@ -300,8 +316,8 @@ impl<'a, S: System> Rollout<'a, S> {
         initial.validate(system.state_dim())?;
         Ok(Self {
             ctx: Context { system, initial, settings },
-            workspaces: Vec::new(),
-            shapes: (Vec::new(), Vec::new()),
+            double: Workspaces::default(),
+            single: Workspaces::default(),
         })
     }
 
@@ -334,31 +350,47 @@ impl<'a, S: System> Rollout<'a, S> {
         iteration: u64,
         decide: impl FnOnce(&ForwardSummary) -> GradientRequest,
     ) -> Result<RolloutOutcome> {
-        let ctx = &self.ctx;
-        let (n, m) = (ctx.system.state_dim(), ctx.system.action_dim());
+        let (n, m) = (self.ctx.system.state_dim(), self.ctx.system.action_dim());
         Error::check_dim("actor input", n, actor.net.input_dim())?;
         Error::check_dim("actor output", m, actor.net.output_dim())?;
         Error::check_dim("critic input", n + m, critic.net.input_dim())?;
         Error::check_dim("critic output", 1, critic.net.output_dim())?;
+        match self.ctx.settings.precision {
+            Precision::F64 => self.ctx.run_in(&mut self.double, actor, critic, seed, iteration, decide),
+            Precision::F32 => self.ctx.run_in(&mut self.single, actor, critic, seed, iteration, decide),
+        }
+    }
+}
+
+impl<S: System> Context<'_, S> {
+    /// Both phases, with the actor's passes in number type `T`.
+    fn run_in<T: NetScalar>(
+        &self,
+        spaces: &mut Workspaces<T>,
+        actor: &Actor,
+        critic: &Critic,
+        seed: u64,
+        iteration: u64,
+        decide: impl FnOnce(&ForwardSummary) -> GradientRequest,
+    ) -> Result<RolloutOutcome> {
+        let ctx = self;
         let settings = &ctx.settings;
         let shapes = (actor.net.sizes().to_vec(), critic.net.sizes().to_vec());
-        if self.workspaces.is_empty() || self.shapes != shapes {
-            self.workspaces = (0..settings.chunks())
+        if spaces.chunks.is_empty() || spaces.shapes != shapes {
+            spaces.chunks = (0..settings.chunks())
                 .into_par_iter()
                 .map(|_| Workspace::new(ctx.system, actor, critic, settings.chunk_size, settings.horizon))
                 .collect();
-            self.shapes = shapes;
+            spaces.shapes = shapes;
         }
+        let workspaces = &mut spaces.chunks;
 
-        self.workspaces
-            .par_iter_mut()
-            .enumerate()
-            .for_each(|(c, ws)| ctx.forward(ws, actor, critic, seed, iteration, c));
+        workspaces.par_iter_mut().enumerate().for_each(|(c, ws)| ctx.forward(ws, actor, critic, seed, iteration, c));
         let total = settings.trajectories as f64;
         let mut safe = Vec::with_capacity(settings.trajectories);
         let (mut reward_sum, mut cost_sum, mut loss_sum) = (0.0, 0.0, 0.0);
         let mut critic_gradient = vec![0.0; critic.net.num_params()];
-        for ws in &self.workspaces {
+        for ws in workspaces.iter() {
             safe.extend_from_slice(&ws.safe[..ws.rows]);
             reward_sum += ws.reward_sum;
             cost_sum += ws.costs[..ws.rows].iter().sum::<f64>();
@@ -380,10 +412,12 @@ impl<'a, S: System> Rollout<'a, S> {
         };
         let mut head_grads = vec![vec![0.0; actor.net.num_params()]; heads.len()];
         if !heads.is_empty() {
-            self.workspaces.par_iter_mut().for_each(|ws| ctx.reverse(ws, actor, critic, &heads));
-            for ws in &self.workspaces {
+            workspaces.par_iter_mut().for_each(|ws| ctx.reverse(ws, actor, critic, &heads));
+            for ws in workspaces.iter() {
                 for (acc, g) in head_grads.iter_mut().zip(&ws.head_grads) {
-                    add_into(acc, g);
+                    for (a, v) in acc.iter_mut().zip(g) {
+                        *a += v.to_f64();
+                    }
                 }
             }
         }
@@ -406,12 +440,18 @@ impl<'a, S: System> Rollout<'a, S> {
             critic_gradient,
         })
     }
-}
 
-impl<S: System> Context<'_, S> {
     /// Simulates chunk `c`, evaluates the critic and its semi-gradient, and
     /// leaves everything the reverse phase needs in `ws`.
-    fn forward(&self, ws: &mut Workspace, actor: &Actor, critic: &Critic, seed: u64, iteration: u64, c: usize) {
+    fn forward<T: NetScalar>(
+        &self,
+        ws: &mut Workspace<T>,
+        actor: &Actor,
+        critic: &Critic,
+        seed: u64,
+        iteration: u64,
+        c: usize,
+    ) {
         let sys = self.system;
         let st = &self.settings;
         let (n, m, q, big_n) = (ws.n, ws.m, ws.q, st.horizon);
@@ -419,6 +459,9 @@ impl<S: System> Context<'_, S> {
         let rows = st.chunk_size.min(st.trajectories - first);
         ws.rows = rows;
         let inv_m = 1.0 / st.trajectories as f64;
+
+        ws.params_t.clear();
+        ws.params_t.extend(actor.net.params().iter().map(|&p| T::from_f64(p)));
 
         // Draw everything random first, in a fixed order.
         let mut rng = stream(seed, Purpose::Train, iteration, c as u64);
@@ -441,8 +484,11 @@ impl<S: System> Context<'_, S> {
             let discount = st.gamma.powi(t as i32);
             let so = ws.state_block(t);
             let ao = ws.action_block(t);
-            let x = MatRef::from_column_major_slice(&ws.states[so..so + rows * n], rows, n);
-            actor.net.forward(x, &mut ws.tapes[t]);
+            for (dst, src) in ws.states_t[so..so + rows * n].iter_mut().zip(&ws.states[so..so + rows * n]) {
+                *dst = T::from_f64(*src);
+            }
+            let x = MatRef::from_column_major_slice(&ws.states_t[so..so + rows * n], rows, n);
+            actor.net.forward_with(&ws.params_t, x, &mut ws.tapes[t]);
             actor.squash_outputs(&ws.tapes[t], &mut ws.actions[ao..ao + rows * m]);
             if t == big_n {
                 break;
@@ -501,7 +547,7 @@ impl<S: System> Context<'_, S> {
 
     /// The adjoint pass for every head over one chunk; the gradients are left
     /// in `ws.head_grads`.
-    fn reverse(&self, ws: &mut Workspace, actor: &Actor, critic: &Critic, heads: &[Head]) {
+    fn reverse<T: NetScalar>(&self, ws: &mut Workspace<T>, actor: &Actor, critic: &Critic, heads: &[Head]) {
         let sys = self.system;
         let st = &self.settings;
         let (n, m, q, big_n) = (ws.n, ws.m, ws.q, st.horizon);
@@ -511,7 +557,7 @@ impl<S: System> Context<'_, S> {
         let discount_n = st.gamma.powi(st.horizon as i32);
         let mut grads = std::mem::take(&mut ws.head_grads);
         for g in &mut grads {
-            g.fill(0.0);
+            g.fill(T::default());
         }
         let needs_reward = heads.iter().any(|h| h.alpha != 0.0);
         let needs_cost = heads.iter().any(|h| h.beta != 0.0);
@@ -561,13 +607,10 @@ impl<S: System> Context<'_, S> {
                 gather(&ws.states[so..so + rows * n], rows, i, &mut ws.s);
                 gather(&ws.actions[ao..ao + rows * m], rows, i, &mut ws.a);
                 let xi = &ws.noise[no + i * q..no + (i + 1) * q];
-                ws.jac.dynamics(sys, &ws.s, &ws.a, xi, &mut ws.next, &mut ws.fs, &mut ws.fa);
-                if needs_reward {
-                    ws.jac.reward(sys, &ws.s, &ws.a, &mut ws.rs, &mut ws.ra);
-                }
-                let cost_w = if needs_cost && t >= 1 {
-                    let h = ws.jac.constraint(sys, &ws.s, &mut ws.hs);
-                    let sg = sigmoid(eta * h);
+                let want_cost = needs_cost && t >= 1;
+                ws.jac.local(sys, &ws.s, &ws.a, xi, needs_reward, want_cost, &mut ws.local);
+                let cost_w = if want_cost {
+                    let sg = sigmoid(eta * ws.local.constraint);
                     sg * (1.0 - sg) * eta * inv_m
                 } else {
                     0.0
@@ -576,19 +619,19 @@ impl<S: System> Context<'_, S> {
                     let lam = &mut ws.lam[k];
                     let rw = head.alpha * discount * inv_m;
                     for kk in 0..m {
-                        let mut v = if head.alpha != 0.0 { rw * ws.ra[kk] } else { 0.0 };
+                        let mut v = if head.alpha != 0.0 { rw * ws.local.ra[kk] } else { 0.0 };
                         for j in 0..n {
-                            v += lam[i + j * rows] * ws.fa[j * m + kk];
+                            v += lam[i + j * rows] * ws.local.fa[j * m + kk];
                         }
                         ws.g[k][i + kk * rows] = v;
                     }
                     for j in 0..n {
-                        let mut v = if head.alpha != 0.0 { rw * ws.rs[j] } else { 0.0 };
+                        let mut v = if head.alpha != 0.0 { rw * ws.local.rs[j] } else { 0.0 };
                         for l in 0..n {
-                            v += lam[i + l * rows] * ws.fs[l * n + j];
+                            v += lam[i + l * rows] * ws.local.fs[l * n + j];
                         }
                         if cost_w != 0.0 {
-                            v += head.beta * cost_w * ws.hs[j];
+                            v += head.beta * cost_w * ws.local.hs[j];
                         }
                         ws.lam_new[j] = v;
                     }
@@ -605,24 +648,36 @@ impl<S: System> Context<'_, S> {
     /// For every head: pulls the action cotangent `g` at step `t` through
     /// the squash and the actor, adding the weight gradient to `grads[k]`
     /// and `g dpi/ds` to `lam[k]`.
-    fn actor_vjp(&self, ws: &mut Workspace, actor: &Actor, t: usize, rows: usize, grads: &mut [Vec<f64>]) {
+    fn actor_vjp<T: NetScalar>(
+        &self,
+        ws: &mut Workspace<T>,
+        actor: &Actor,
+        t: usize,
+        rows: usize,
+        grads: &mut [Vec<T>],
+    ) {
         let (n, m) = (ws.n, ws.m);
         let so = ws.state_block(t);
         let ao = ws.action_block(t);
-        let x = MatRef::from_column_major_slice(&ws.states[so..so + rows * n], rows, n);
+        let x = MatRef::from_column_major_slice(&ws.states_t[so..so + rows * n], rows, n);
         let squash = actor.squash();
         for (k, grad) in grads.iter_mut().enumerate() {
-            let g = &mut ws.g[k][..rows * m];
-            for (kk, (gc, ac)) in
-                g.chunks_exact_mut(rows).zip(ws.actions[ao..ao + rows * m].chunks_exact(rows)).enumerate()
-            {
-                for (gv, av) in gc.iter_mut().zip(ac) {
-                    *gv *= squash.derivative_from_output(kk, *av);
-                }
+            let g = &ws.g[k][..rows * m];
+            let actions = &ws.actions[ao..ao + rows * m];
+            for (idx, (gt, (gv, av))) in ws.g_t[..rows * m].iter_mut().zip(g.iter().zip(actions)).enumerate() {
+                *gt = T::from_f64(gv * squash.derivative_from_output(idx / rows, *av));
             }
-            actor.net.backward(x, &ws.tapes[t], g, Some(grad), Some(&mut ws.dx[..rows * n]), &mut ws.actor_scratch);
+            actor.net.backward_with(
+                &ws.params_t,
+                x,
+                &ws.tapes[t],
+                &ws.g_t[..rows * m],
+                Some(grad),
+                Some(&mut ws.dx[..rows * n]),
+                &mut ws.actor_scratch,
+            );
             for (l, d) in ws.lam[k][..rows * n].iter_mut().zip(&ws.dx[..rows * n]) {
-                *l += d;
+                *l += d.to_f64();
             }
         }
     }

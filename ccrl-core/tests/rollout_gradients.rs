@@ -10,6 +10,7 @@ use ccrl_core::noise::standard_normal;
 use ccrl_core::policy::{Actor, Critic};
 use ccrl_core::rng::{stream, Purpose};
 use ccrl_core::rollout::{ActorGradient, GradientRequest, Rollout, RolloutSettings};
+use ccrl_core::scalar::Precision;
 use ccrl_core::{Real, System};
 use proptest::prelude::*;
 use rand::{Rng, RngExt};
@@ -60,7 +61,7 @@ fn setup(seed: u64, activation: Activation) -> (Wobbly, InitialDistribution, Act
 }
 
 fn settings() -> RolloutSettings {
-    RolloutSettings { trajectories: 13, horizon: 15, chunk_size: 4, gamma: 0.95, eta: 3.0 }
+    RolloutSettings { trajectories: 13, horizon: 15, chunk_size: 4, gamma: 0.95, eta: 3.0, precision: Precision::F64 }
 }
 
 fn objectives(sys: &Wobbly, init: &InitialDistribution, actor: &Actor, critic: &Critic) -> (f64, f64) {
@@ -156,4 +157,31 @@ fn one_and_two_threads_give_identical_results() {
 #[test]
 fn relu_kink_inside_the_step_is_tolerated() {
     check(7_255_148_083_722_893_879, Activation::Relu, 1e-6);
+}
+
+/// Single-precision network passes give the same objectives and gradients
+/// as double precision up to f32 rounding (relative 1e-4 on the gradient
+/// norm of the difference).
+#[test]
+fn single_precision_networks_agree_with_double() {
+    let (sys, init, actor, critic) = setup(9, Activation::Relu);
+    let run = |precision| {
+        let settings = RolloutSettings { precision, ..settings() };
+        Rollout::new(&sys, &init, settings).unwrap().run(&actor, &critic, 5, 2, GradientRequest::Separate).unwrap()
+    };
+    let (d, s) = (run(Precision::F64), run(Precision::F32));
+    assert!((d.reward_objective - s.reward_objective).abs() < 1e-5 * (1.0 + d.reward_objective.abs()));
+    assert!((d.constraint_objective - s.constraint_objective).abs() < 1e-5 * (1.0 + d.constraint_objective.abs()));
+    let (
+        ActorGradient::Separate { reward: dr, constraint: dc },
+        ActorGradient::Separate { reward: sr, constraint: sc },
+    ) = (d.actor_gradient, s.actor_gradient)
+    else {
+        panic!("asked for separate gradients")
+    };
+    for (a, b) in [(dr, sr), (dc, sc)] {
+        let diff: f64 = a.iter().zip(&b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt();
+        let norm: f64 = a.iter().map(|x| x * x).sum::<f64>().sqrt();
+        assert!(diff <= 1e-4 * norm, "relative difference {}", diff / norm);
+    }
 }

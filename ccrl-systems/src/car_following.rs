@@ -100,6 +100,7 @@ impl System for CarFollowing {
         &self.bounds
     }
 
+    #[inline]
     fn step<D: Real>(&self, s: &[D], a: &[D], xi: &[D], next: &mut [D]) {
         let t = self.params.dt;
         next[0] = s[0] + a[0] * t;
@@ -107,10 +108,12 @@ impl System for CarFollowing {
         next[2] = s[2] + (s[1] - s[0]) * t + xi[0] * t;
     }
 
+    #[inline]
     fn reward<D: Real>(&self, s: &[D], _a: &[D]) -> D {
         s[0] * self.params.speed_weight - s[2] * self.params.gap_weight
     }
 
+    #[inline]
     fn constraint<D: Real>(&self, s: &[D]) -> D {
         -s[2] + self.params.min_gap
     }

@@ -103,6 +103,7 @@ impl System for Pendulum {
         &self.bounds
     }
 
+    #[inline]
     fn step<D: Real>(&self, s: &[D], a: &[D], xi: &[D], next: &mut [D]) {
         let p = &self.params;
         let inertia = p.mass * p.length * p.length;
@@ -112,10 +113,12 @@ impl System for Pendulum {
         next[1] = omega;
     }
 
+    #[inline]
     fn reward<D: Real>(&self, s: &[D], a: &[D]) -> D {
         -(s[0] * s[0] + s[1] * s[1] * 0.1 + a[0] * a[0] * 0.001)
     }
 
+    #[inline]
     fn constraint<D: Real>(&self, s: &[D]) -> D {
         s[0] * s[0] - self.params.max_angle * self.params.max_angle
     }

@@ -66,12 +66,15 @@ impl System for AnySystem {
     fn action_bounds(&self) -> &ActionBounds {
         forward!(self, s => s.action_bounds())
     }
+    #[inline]
     fn step<D: Real>(&self, st: &[D], a: &[D], xi: &[D], next: &mut [D]) {
         forward!(self, s => s.step(st, a, xi, next))
     }
+    #[inline]
     fn reward<D: Real>(&self, st: &[D], a: &[D]) -> D {
         forward!(self, s => s.reward(st, a))
     }
+    #[inline]
     fn constraint<D: Real>(&self, st: &[D]) -> D {
         forward!(self, s => s.constraint(st))
     }
