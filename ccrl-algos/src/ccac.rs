@@ -116,6 +116,23 @@ impl CcacConfig {
     }
 }
 
+/// Everything that determines the rest of a CCAC run: what a checkpoint
+/// stores. (Random draws are keyed by seed and iteration, so no generator
+/// state is needed.)
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CcacState {
+    /// The policy.
+    pub actor: Actor,
+    /// The critic.
+    pub critic: Critic,
+    /// The actor's optimiser moments.
+    pub actor_opt: Adam,
+    /// The critic's optimiser moments.
+    pub critic_opt: Adam,
+    /// Iterations done.
+    pub iteration: u64,
+}
+
 /// The CCAC trainer on system `S`.
 pub struct Ccac<'a, S: System> {
     config: CcacConfig,
@@ -166,6 +183,53 @@ impl<'a, S: System> Ccac<'a, S> {
             step: vec![0.0; pa],
             previous: Vec::with_capacity(pa.max(pc)),
         })
+    }
+
+    /// Continues a run from a saved [`CcacState`], after checking that it
+    /// fits the system and the configuration.
+    pub fn from_state(
+        system: &'a S,
+        initial: &'a InitialDistribution,
+        config: CcacConfig,
+        seed: u64,
+        state: CcacState,
+    ) -> Result<Self> {
+        let (n, m) = (system.state_dim(), system.action_dim());
+        let actor = state.actor.validate()?;
+        state.critic.net.validate()?;
+        let critic = Critic::new(state.critic.net, n, m)?;
+        let expected: Vec<usize> = std::iter::once(n).chain(config.actor.hidden.iter().copied()).chain([m]).collect();
+        if actor.net.sizes() != expected || actor.net.activation() != config.actor.activation {
+            return Err(Error::config("checkpoint", "its actor does not match the experiment's actor settings"));
+        }
+        if actor.bounds != *system.action_bounds() {
+            return Err(Error::config("checkpoint", "its action bounds differ from the system's"));
+        }
+        if state.actor_opt.len() != actor.net.num_params() || state.critic_opt.len() != critic.net.num_params() {
+            return Err(Error::config("checkpoint", "its optimiser state does not match the networks"));
+        }
+        if state.iteration > config.stop.max_iterations {
+            return Err(Error::config(
+                "checkpoint",
+                format!("it is at iteration {}, past the budget of {}", state.iteration, config.stop.max_iterations),
+            ));
+        }
+        let mut trainer = Self::from_parts(system, initial, config, seed, actor, critic)?;
+        trainer.actor_opt = state.actor_opt;
+        trainer.critic_opt = state.critic_opt;
+        trainer.iteration = state.iteration;
+        Ok(trainer)
+    }
+
+    /// The state a checkpoint needs to continue this run exactly.
+    pub fn state(&self) -> CcacState {
+        CcacState {
+            actor: self.actor.clone(),
+            critic: self.critic.clone(),
+            actor_opt: self.actor_opt.clone(),
+            critic_opt: self.critic_opt.clone(),
+            iteration: self.iteration,
+        }
     }
 
     /// The current policy.

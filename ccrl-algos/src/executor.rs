@@ -51,11 +51,22 @@ impl StopRule {
     }
 }
 
+/// Saves a trainer's full state so a run can continue after a crash.
+pub trait Checkpoint<T> {
+    /// Persists `trainer` with the records so far and the training time
+    /// spent; must leave either the previous checkpoint or the new one
+    /// complete, never a half-written file.
+    fn save(&mut self, trainer: &T, records: &[IterationRecord], elapsed_seconds: f64) -> Result<()>;
+}
+
 /// Runs a trainer with observers.
 pub struct Executor<'o, T: Trainer> {
     trainer: T,
     stop: StopRule,
     observers: Vec<&'o mut dyn Observer>,
+    checkpoint: Option<(u64, &'o mut dyn Checkpoint<T>)>,
+    prior_records: Vec<IterationRecord>,
+    prior_seconds: f64,
 }
 
 /// What a finished run returns.
@@ -73,7 +84,21 @@ pub struct RunOutcome<T> {
 impl<'o, T: Trainer> Executor<'o, T> {
     /// An executor for `trainer` with stopping rule `stop`.
     pub fn new(trainer: T, stop: StopRule) -> Self {
-        Self { trainer, stop, observers: Vec::new() }
+        Self { trainer, stop, observers: Vec::new(), checkpoint: None, prior_records: Vec::new(), prior_seconds: 0.0 }
+    }
+
+    /// Saves a checkpoint every `every` iterations and at the end.
+    pub fn checkpointing(mut self, every: u64, saver: &'o mut dyn Checkpoint<T>) -> Self {
+        self.checkpoint = Some((every.max(1), saver));
+        self
+    }
+
+    /// Continues a run whose trainer was restored from a checkpoint: the
+    /// records and training time before it count as part of this run.
+    pub fn resume(mut self, records: Vec<IterationRecord>, elapsed_seconds: f64) -> Self {
+        self.prior_records = records;
+        self.prior_seconds = elapsed_seconds;
+        self
     }
 
     /// Adds an observer; they are called in the order added.
@@ -87,14 +112,22 @@ impl<'o, T: Trainer> Executor<'o, T> {
     pub fn run(mut self) -> Result<RunOutcome<T>> {
         self.stop.validate("stop")?;
         let start = Instant::now();
+        let offset = self.prior_seconds;
         for o in &mut self.observers {
             o.observe_init(self.stop.max_iterations)?;
         }
-        let mut records = Vec::new();
-        let mut calm = 0;
+        let mut records = std::mem::take(&mut self.prior_records);
+        // The convergence window continues across a resume.
+        let mut calm = match self.stop.tolerance {
+            Some(tol) => records.iter().rev().take_while(|r| r.update_size <= tol).count() as u64,
+            None => 0,
+        };
         let mut reason = StopReason::MaxIterations;
-        while self.trainer.iteration() < self.stop.max_iterations {
-            let record = self.trainer.next_iter(start.elapsed().as_secs_f64())?;
+        if calm >= self.stop.window {
+            reason = StopReason::Converged;
+        }
+        while reason != StopReason::Converged && self.trainer.iteration() < self.stop.max_iterations {
+            let record = self.trainer.next_iter(offset + start.elapsed().as_secs_f64())?;
             for o in &mut self.observers {
                 o.observe_iter(&record)?;
             }
@@ -111,12 +144,20 @@ impl<'o, T: Trainer> Executor<'o, T> {
             records.push(record);
             if converged {
                 reason = StopReason::Converged;
-                break;
             }
+            if let Some((every, saver)) = self.checkpoint.as_mut() {
+                if self.trainer.iteration().is_multiple_of(*every) || reason == StopReason::Converged {
+                    saver.save(&self.trainer, &records, offset + start.elapsed().as_secs_f64())?;
+                }
+            }
+        }
+        let wall_seconds = offset + start.elapsed().as_secs_f64();
+        if let Some((_, saver)) = self.checkpoint.as_mut() {
+            saver.save(&self.trainer, &records, wall_seconds)?;
         }
         for o in &mut self.observers {
             o.observe_final(reason, &records)?;
         }
-        Ok(RunOutcome { trainer: self.trainer, records, reason, wall_seconds: start.elapsed().as_secs_f64() })
+        Ok(RunOutcome { trainer: self.trainer, records, reason, wall_seconds })
     }
 }

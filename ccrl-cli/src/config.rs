@@ -27,6 +27,14 @@ pub struct ExperimentConfig {
     /// Monte Carlo evaluation after training.
     #[serde(default)]
     pub evaluation: EvaluationConfig,
+    /// Save the full training state every this many iterations (and at the
+    /// end), for `run --resume`.
+    #[serde(default = "default_checkpoint_every")]
+    pub checkpoint_every: u64,
+}
+
+fn default_checkpoint_every() -> u64 {
+    50
 }
 
 /// The algorithm and its settings.
@@ -126,6 +134,9 @@ impl ExperimentConfig {
             if v == 0 {
                 anyhow::bail!("{field}: must be at least 1");
             }
+        }
+        if self.checkpoint_every == 0 {
+            anyhow::bail!("checkpoint_every: must be at least 1");
         }
         if e.horizon == Some(0) {
             anyhow::bail!("evaluation.horizon: must be at least 1");

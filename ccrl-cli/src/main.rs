@@ -1,13 +1,7 @@
 //! `ccrl-cli`: trains chance-constrained policies from RON experiment
 //! files and evaluates them.
 
-mod config;
-mod metrics;
-mod plot;
-mod progress;
-mod run;
-mod summary;
-
+use ccrl_cli::run::{self, InputError};
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -23,14 +17,18 @@ struct Cli {
 enum Command {
     /// Train on an experiment file, evaluate, and write the results.
     Run {
-        /// The experiment (RON).
-        experiment: PathBuf,
+        /// The experiment (RON); with --resume, taken from the run folder.
+        #[arg(required_unless_present = "resume")]
+        experiment: Option<PathBuf>,
         /// Output folder [default: results/<experiment name>/].
-        #[arg(long)]
+        #[arg(long, conflicts_with = "resume")]
         out: Option<PathBuf>,
-        /// Overwrite a folder that already holds a finished run.
-        #[arg(long)]
+        /// Overwrite a folder that already holds a run.
+        #[arg(long, conflicts_with = "resume")]
         force: bool,
+        /// Continue the interrupted run in this folder from its checkpoint.
+        #[arg(long, value_name = "DIR")]
+        resume: Option<PathBuf>,
     },
     /// Re-evaluate the policy saved in a run folder and print the summary.
     Eval {
@@ -48,14 +46,17 @@ const EXIT_INPUT: u8 = 2;
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        Command::Run { experiment, out, force } => run::run(&experiment, out, force),
+        Command::Run { resume: Some(dir), .. } => run::resume(&dir),
+        Command::Run { experiment, out, force, resume: None } => {
+            run::run(&experiment.expect("clap requires it without --resume"), out, force)
+        }
         Command::Eval { dir, trajectories } => run::eval(&dir, trajectories),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e:#}");
-            if e.downcast_ref::<run::InputError>().is_some() {
+            if e.downcast_ref::<InputError>().is_some() {
                 ExitCode::from(EXIT_INPUT)
             } else {
                 ExitCode::FAILURE

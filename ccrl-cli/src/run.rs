@@ -1,6 +1,8 @@
 //! The `run` and `eval` commands.
 
+use crate::checkpoint::{self, CheckpointData, CheckpointFile};
 use crate::config::{AlgorithmConfig, ExperimentConfig};
+use crate::files::{write_atomic, write_json};
 use crate::metrics::MetricsCsv;
 use crate::plot::{draw_panels, Panel, Series};
 use crate::progress::Progress;
@@ -25,32 +27,92 @@ const CRITIC_FILE: &str = "critic.json";
 const EXPERIMENT_FILE: &str = "experiment.ron";
 const SUMMARY_FILE: &str = "summary.json";
 const METRICS_FILE: &str = "metrics.csv";
+const CHECKPOINT_FILE: &str = "checkpoint.json";
 
-/// `ccrl-cli run`.
+/// `ccrl-cli run`: a fresh run of the experiment at `path`.
 pub fn run(path: &Path, out: Option<PathBuf>, force: bool) -> Result<()> {
     let config = ExperimentConfig::load(path).map_err(InputError)?;
     let out = out.unwrap_or_else(|| Path::new("results").join(&config.name));
-    if out.join(SUMMARY_FILE).exists() && !force {
+    if !force {
+        if out.join(SUMMARY_FILE).exists() {
+            return Err(InputError(anyhow::anyhow!(
+                "{} already holds a finished run; pass --force to overwrite it or --out to choose another folder",
+                out.display()
+            ))
+            .into());
+        }
+        if out.join(CHECKPOINT_FILE).exists() {
+            return Err(InputError(anyhow::anyhow!(
+                "{} holds an unfinished run; continue it with --resume {} or overwrite it with --force",
+                out.display(),
+                out.display()
+            ))
+            .into());
+        }
+    }
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    for stale in [SUMMARY_FILE, CHECKPOINT_FILE] {
+        let _ = std::fs::remove_file(out.join(stale));
+    }
+    write_atomic(&out.join(EXPERIMENT_FILE), config.to_ron()?.as_bytes())?;
+    eprintln!("training {} ({}) -> {}", config.name, config.algorithm.name(), out.display());
+    train(&config, &out, None)
+}
+
+/// `ccrl-cli run --resume DIR`: continues the run in `dir` from its
+/// checkpoint; the result is the same as that of an uninterrupted run.
+pub fn resume(dir: &Path) -> Result<()> {
+    let config = ExperimentConfig::load(&dir.join(EXPERIMENT_FILE)).map_err(InputError)?;
+    if dir.join(SUMMARY_FILE).exists() {
+        return Err(InputError(anyhow::anyhow!("{} holds a finished run: nothing to resume", dir.display())).into());
+    }
+    let data = checkpoint::load(&dir.join(CHECKPOINT_FILE)).map_err(InputError)?;
+    if data.experiment != config.name || data.seed != config.seed {
         return Err(InputError(anyhow::anyhow!(
-            "{} already holds a finished run; pass --force to overwrite it or --out to choose another folder",
-            out.display()
+            "{}: checkpoint of {:?} (seed {}) does not belong to experiment {:?} (seed {})",
+            dir.display(),
+            data.experiment,
+            data.seed,
+            config.name,
+            config.seed
         ))
         .into());
     }
-    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
-    std::fs::write(out.join(EXPERIMENT_FILE), config.to_ron()?)?;
-    eprintln!("training {} ({}) -> {}", config.name, config.algorithm.name(), out.display());
+    eprintln!("resuming {} at iteration {} -> {}", config.name, data.state.iteration, dir.display());
+    train(&config, dir, Some(data))
+}
 
+/// Trains (from scratch or from a checkpoint), evaluates and writes every
+/// output into `out`.
+fn train(config: &ExperimentConfig, out: &Path, resume: Option<CheckpointData>) -> Result<()> {
     let system = config.system.build().map_err(|e| InputError(e.into()))?;
     let AlgorithmConfig::Ccac(ccac) = &config.algorithm;
-    let trainer = Ccac::new(&system, &config.initial, ccac.clone(), config.seed).map_err(|e| InputError(e.into()))?;
+    let (trainer, records, elapsed) = match resume {
+        None => {
+            let t = Ccac::new(&system, &config.initial, ccac.clone(), config.seed).map_err(|e| InputError(e.into()))?;
+            (t, Vec::new(), 0.0)
+        }
+        Some(data) => {
+            let t = Ccac::from_state(&system, &config.initial, ccac.clone(), config.seed, data.state)
+                .map_err(|e| InputError(anyhow::Error::from(e).context("checkpoint does not fit the experiment")))?;
+            (t, data.records, data.elapsed_seconds)
+        }
+    };
+    // The metrics file restarts from what the checkpoint holds: rows of
+    // iterations after it are redone.
     let mut csv = MetricsCsv::create(&out.join(METRICS_FILE))?;
+    for r in &records {
+        ccrl_algos::observer::Observer::observe_iter(&mut csv, r)?;
+    }
+    let mut saver = CheckpointFile::new(&out.join(CHECKPOINT_FILE), &config.name, config.seed);
     let mut progress = Progress::new(config.algorithm.delta());
     let outcome = Executor::new(trainer, ccac.stop.clone())
+        .resume(records, elapsed)
         .add_observer(&mut progress)
         .add_observer(&mut csv)
+        .checkpointing(config.checkpoint_every, &mut saver)
         .run()
-        .context("training failed")?;
+        .context("training failed; the last good checkpoint is kept")?;
     let actor = outcome.trainer.actor().clone();
     write_json(&out.join(POLICY_FILE), &actor)?;
     write_json(&out.join(CRITIC_FILE), outcome.trainer.critic())?;
@@ -59,9 +121,10 @@ pub fn run(path: &Path, out: Option<PathBuf>, force: bool) -> Result<()> {
         StopReason::MaxIterations => "max_iterations",
         StopReason::Converged => "converged",
     };
-    let summary = evaluate(&config, &actor, &outcome.records, reason, outcome.wall_seconds, None)?;
+    let summary = evaluate(config, &actor, &outcome.records, reason, outcome.wall_seconds, None)?;
+    plot_run(config, &outcome.records, out)?;
+    // The summary goes last: its presence marks a finished run.
     write_json(&out.join(SUMMARY_FILE), &summary)?;
-    plot_run(&config, &outcome.records, &out)?;
     println!("{}", serde_json::to_string_pretty(&summary)?);
     Ok(())
 }
@@ -80,15 +143,6 @@ pub fn eval(dir: &Path, trajectories: Option<usize>) -> Result<()> {
     let (reason, wall) = previous.map(|s| (s.stop_reason, s.wall_seconds)).unwrap_or(("unknown".into(), 0.0));
     let summary = evaluate(&config, &actor, &records, &reason, wall, trajectories)?;
     println!("{}", serde_json::to_string_pretty(&summary)?);
-    Ok(())
-}
-
-fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<()> {
-    let text = serde_json::to_string_pretty(value)?;
-    // Write then rename, so a crash never leaves a half-written file behind.
-    let tmp = path.with_extension("json.tmp");
-    std::fs::write(&tmp, text).with_context(|| format!("cannot write {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("cannot write {}", path.display()))?;
     Ok(())
 }
 

@@ -152,6 +152,14 @@ fn bad_input_exits_with_code_2_and_names_the_problem() {
         (TINY.replace("low: [4.0, 5.0, 5.0]", "low: [4.0, 5.0]"), "initial"),
         (TINY.replace("start: 1e-3", "start: -1e-3"), "actor_lr.start"),
         (TINY[..200].to_string(), "tiny.ron:"),
+        (TINY.replace("trajectories: 256", "trajectories: \"many\""), "tiny.ron:10:22: Expected integer"),
+        (TINY.replace("        gamma: 0.98,\n", ""), "gamma"),
+        (TINY.replace("gamma: 0.98", "gamma: 1.5"), "gamma"),
+        (TINY.replace("horizon: 20", "horizon: 0"), "horizon"),
+        (TINY.replace("stop: (max_iterations: 30)", "stop: (max_iterations: 0)"), "max_iterations"),
+        (TINY.replace("CarFollowing(())", "CarFollowing((min_accel: 3.0, max_accel: -4.0))"), "accel"),
+        (TINY.replace("critic_lr: Constant(1e-3)", "critic_lr: Constant(0.0)"), "critic_lr"),
+        (TINY.replace("evaluation: (trajectories: 2000", "evaluation: (trajectories: 0"), "evaluation.trajectories"),
     ];
     for (i, (text, needle)) in cases.iter().enumerate() {
         let exp = dir.join("tiny.ron");
@@ -161,6 +169,9 @@ fn bad_input_exits_with_code_2_and_names_the_problem() {
         assert_eq!(out.status.code(), Some(2), "case {i}: {err}");
         assert!(err.contains(needle), "case {i}: {needle:?} not in {err}");
         assert!(!err.contains("panicked"), "case {i}: {err}");
+        if std::env::var_os("CCRL_SHOW_ERRORS").is_some() {
+            eprintln!("case {i}: {}", err.trim());
+        }
     }
     let _ = std::fs::remove_dir_all(&dir);
 }

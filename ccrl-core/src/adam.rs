@@ -26,6 +26,16 @@ impl Adam {
         Self { beta1, beta2, epsilon, step: 0, m: vec![0.0; n], v: vec![0.0; n] }
     }
 
+    /// Number of parameters it optimises.
+    pub fn len(&self) -> usize {
+        self.m.len()
+    }
+
+    /// Whether it optimises no parameter at all.
+    pub fn is_empty(&self) -> bool {
+        self.m.is_empty()
+    }
+
     /// Steps taken so far.
     pub fn steps(&self) -> u64 {
         self.step

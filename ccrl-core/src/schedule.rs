@@ -37,11 +37,12 @@ impl Schedule {
             if x.is_finite() && x > 0.0 {
                 Ok(())
             } else {
-                Err(Error::invalid(format!("{what}.{name}"), format!("learning rate must be positive, got {x}")))
+                let field = if name.is_empty() { what.to_string() } else { format!("{what}.{name}") };
+                Err(Error::invalid(field, format!("learning rate must be positive, got {x}")))
             }
         };
         match *self {
-            Schedule::Constant(lr) => positive("0", lr),
+            Schedule::Constant(lr) => positive("", lr),
             Schedule::Linear { start, end, iterations } | Schedule::Exponential { start, end, iterations } => {
                 positive("start", start)?;
                 positive("end", end)?;

@@ -1,0 +1,86 @@
+//! `checkpoint.json`: the full training state, saved atomically every few
+//! iterations and at the end, from which `run --resume` continues a run
+//! exactly.
+
+use crate::files::write_json;
+use anyhow::{Context, Result};
+use ccrl_algos::ccac::{Ccac, CcacState};
+use ccrl_algos::executor::Checkpoint;
+use ccrl_algos::record::IterationRecord;
+use ccrl_core::System;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Version of the checkpoint layout; bumped on incompatible changes.
+pub const FORMAT: u32 = 1;
+
+/// What a checkpoint file holds.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CheckpointData {
+    /// [`FORMAT`] of the writer.
+    pub format: u32,
+    /// Name of the experiment it belongs to.
+    pub experiment: String,
+    /// Seed of the run.
+    pub seed: u64,
+    /// Training time spent up to this checkpoint, s.
+    pub elapsed_seconds: f64,
+    /// Trainer state.
+    pub state: CcacState,
+    /// Every iteration's record so far.
+    pub records: Vec<IterationRecord>,
+}
+
+/// Writes CCAC checkpoints to one file.
+pub struct CheckpointFile {
+    path: PathBuf,
+    experiment: String,
+    seed: u64,
+}
+
+impl CheckpointFile {
+    /// Checkpoints of experiment `experiment` at `path`.
+    pub fn new(path: &Path, experiment: &str, seed: u64) -> Self {
+        Self { path: path.to_path_buf(), experiment: experiment.into(), seed }
+    }
+}
+
+impl<S: System> Checkpoint<Ccac<'_, S>> for CheckpointFile {
+    fn save(
+        &mut self,
+        trainer: &Ccac<'_, S>,
+        records: &[IterationRecord],
+        elapsed_seconds: f64,
+    ) -> ccrl_algos::Result<()> {
+        let data = CheckpointData {
+            format: FORMAT,
+            experiment: self.experiment.clone(),
+            seed: self.seed,
+            elapsed_seconds,
+            state: trainer.state(),
+            records: records.to_vec(),
+        };
+        write_json(&self.path, &data)
+            .map_err(|e| ccrl_algos::Error::Observer(format!("checkpoint {}: {e:#}", self.path.display())))
+    }
+}
+
+/// Reads a checkpoint; a truncated or corrupted file is an error naming it.
+pub fn load(path: &Path) -> Result<CheckpointData> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let data: CheckpointData = serde_json::from_str(&text)
+        .with_context(|| format!("{} is not a valid checkpoint (truncated or corrupted?)", path.display()))?;
+    if data.format != FORMAT {
+        anyhow::bail!("{}: checkpoint format {} is not supported (expected {FORMAT})", path.display(), data.format);
+    }
+    if data.records.len() as u64 != data.state.iteration {
+        anyhow::bail!(
+            "{}: holds {} records for {} iterations (corrupted?)",
+            path.display(),
+            data.records.len(),
+            data.state.iteration
+        );
+    }
+    Ok(data)
+}

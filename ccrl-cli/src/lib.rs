@@ -1,0 +1,12 @@
+//! The library behind `ccrl-cli`: experiment files, the `run` and `eval`
+//! commands, and the files they write. The binary is a thin argument parser
+//! over it; tests drive it directly.
+
+pub mod checkpoint;
+pub mod config;
+pub mod files;
+pub mod metrics;
+pub mod plot;
+pub mod progress;
+pub mod run;
+pub mod summary;
