@@ -2,6 +2,7 @@
 //! commands, and the files they write. The binary is a thin argument parser
 //! over it; tests drive it directly.
 
+pub mod check;
 pub mod checkpoint;
 pub mod config;
 pub mod files;

@@ -30,6 +30,18 @@ enum Command {
         #[arg(long, value_name = "DIR")]
         resume: Option<PathBuf>,
     },
+    /// Check a plant: every num-dual Jacobian and the whole-rollout gradient
+    /// against finite differences; exits non-zero above tolerance.
+    Check {
+        /// The experiment (RON) naming the plant.
+        experiment: PathBuf,
+        /// Sampled (state, action, noise) points.
+        #[arg(long, default_value_t = 200)]
+        samples: usize,
+        /// Random directions for the rollout gradient.
+        #[arg(long, default_value_t = 3)]
+        directions: usize,
+    },
     /// Re-evaluate the policy saved in a run folder and print the summary.
     Eval {
         /// A folder written by `run`.
@@ -51,6 +63,16 @@ fn main() -> ExitCode {
             run::run(&experiment.expect("clap requires it without --resume"), out, force)
         }
         Command::Eval { dir, trajectories } => run::eval(&dir, trajectories),
+        Command::Check { experiment, samples, directions } => {
+            match ccrl_cli::check::check(&experiment, samples, directions) {
+                Ok(outcome) if outcome.passed() => Ok(()),
+                Ok(_) => {
+                    eprintln!("error: some derivatives disagree with finite differences (see FAIL above)");
+                    return ExitCode::FAILURE;
+                }
+                Err(e) => Err(e),
+            }
+        }
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -20,7 +20,7 @@ use std::time::Instant;
 /// Marks an error caused by the user's input (exit code 2).
 #[derive(Debug, thiserror::Error)]
 #[error("{0:#}")]
-pub struct InputError(anyhow::Error);
+pub struct InputError(pub anyhow::Error);
 
 const POLICY_FILE: &str = "policy.json";
 const CRITIC_FILE: &str = "critic.json";

@@ -175,3 +175,21 @@ fn bad_input_exits_with_code_2_and_names_the_problem() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn check_passes_on_the_shipped_plants() {
+    for file in
+        ["car_following_ccac_90.ron", "car_following_linear_90.ron", "car_following_drag_90.ron", "pendulum_90.ron"]
+    {
+        let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../experiments").join(file);
+        let out = bin().arg("check").arg(&path).args(["--samples", "50", "--directions", "2"]).output().unwrap();
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(out.status.success(), "{file}: {text} {}", String::from_utf8_lossy(&out.stderr));
+        for name in ["df/ds", "df/da", "dr/ds", "dh/ds", "grad J_r (rollout)", "grad J_c (rollout)"] {
+            assert!(
+                text.lines().any(|l| l.starts_with(name) && l.trim_end().ends_with("ok")),
+                "{file}: {name} in {text}"
+            );
+        }
+    }
+}

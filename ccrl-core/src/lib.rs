@@ -16,6 +16,7 @@
 pub mod activation;
 pub mod adam;
 pub mod bounds;
+pub mod check;
 pub mod error;
 pub mod evaluation;
 pub mod initial;

@@ -2,16 +2,24 @@
 //!
 //! - [`car_following::CarFollowing`]: the stochastic car-following task of
 //!   the CCAC paper (section IV), the reference workload.
+//! - [`car_following_drag::CarFollowingDrag`]: the same task with quadratic
+//!   drag and a front car whose speed wanders (nonlinear).
 //! - [`pendulum::Pendulum`]: a nonlinear inverted pendulum with torque noise
 //!   and a chance constraint on the angle.
+//! - [`linear::LinearGaussian`]: any linear Gaussian plant, its matrices
+//!   given in the experiment file.
 //!
 //! [`registry::SystemSpec`] names every plant so that an experiment file can
 //! pick one with its parameters; [`registry::AnySystem`] is the built plant.
 
 pub mod car_following;
+pub mod car_following_drag;
+pub mod linear;
 pub mod pendulum;
 pub mod registry;
 
 pub use car_following::CarFollowing;
+pub use car_following_drag::CarFollowingDrag;
+pub use linear::LinearGaussian;
 pub use pendulum::Pendulum;
 pub use registry::{AnySystem, SystemSpec};

@@ -9,8 +9,10 @@
 //! theta' = theta + dt omega'
 //! ```
 //!
-//! Reward `-(theta^2 + 0.1 omega^2 + 0.001 u^2)`, constraint
-//! `|theta| < theta_max` written smoothly as `h = theta^2 - theta_max^2`.
+//! Reward `-((theta - theta_target)^2 + 0.1 omega^2 + 0.001 u^2)`: the
+//! pendulum is asked to lean towards `theta_target`, close to the safe
+//! limit, so the chance constraint `|theta| < theta_max` (written smoothly
+//! as `h = theta^2 - theta_max^2`) is what holds it back.
 
 use ccrl_core::bounds::ActionBounds;
 use ccrl_core::noise::TruncatedNormal;
@@ -38,6 +40,8 @@ pub struct PendulumParams {
     pub noise_std: f64,
     /// Largest safe angle, rad.
     pub max_angle: f64,
+    /// Angle the reward asks for, rad.
+    pub target_angle: f64,
 }
 
 impl Default for PendulumParams {
@@ -51,6 +55,7 @@ impl Default for PendulumParams {
             max_torque: 15.0,
             noise_std: 1.0,
             max_angle: 0.5,
+            target_angle: 0.4,
         }
     }
 }
@@ -76,6 +81,9 @@ impl Pendulum {
             if !(v.is_finite() && v > 0.0) {
                 return Err(Error::invalid(what, format!("must be positive, got {v}")));
             }
+        }
+        if !params.target_angle.is_finite() {
+            return Err(Error::invalid("pendulum.target_angle", "must be finite"));
         }
         if !(params.noise_std.is_finite() && params.noise_std >= 0.0) {
             return Err(Error::invalid("pendulum.noise_std", "must be non-negative"));
@@ -115,7 +123,8 @@ impl System for Pendulum {
 
     #[inline]
     fn reward<D: Real>(&self, s: &[D], a: &[D]) -> D {
-        -(s[0] * s[0] + s[1] * s[1] * 0.1 + a[0] * a[0] * 0.001)
+        let off = s[0] - self.params.target_angle;
+        -(off * off + s[1] * s[1] * 0.1 + a[0] * a[0] * 0.001)
     }
 
     #[inline]

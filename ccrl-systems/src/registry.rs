@@ -1,6 +1,8 @@
 //! Names for the built-in plants, so experiment files can choose one.
 
 use crate::car_following::{CarFollowing, CarFollowingParams};
+use crate::car_following_drag::{CarFollowingDrag, CarFollowingDragParams};
+use crate::linear::{LinearGaussian, LinearGaussianParams};
 use crate::pendulum::{Pendulum, PendulumParams};
 use ccrl_core::bounds::ActionBounds;
 use ccrl_core::{Real, Result, System};
@@ -12,8 +14,12 @@ use serde::{Deserialize, Serialize};
 pub enum SystemSpec {
     /// [`CarFollowing`]; every parameter defaults to the paper's value.
     CarFollowing(#[serde(default)] CarFollowingParams),
+    /// [`CarFollowingDrag`]: drag and a wandering front car.
+    CarFollowingDrag(#[serde(default)] CarFollowingDragParams),
     /// [`Pendulum`].
     Pendulum(#[serde(default)] PendulumParams),
+    /// [`LinearGaussian`], all matrices given in the file.
+    LinearGaussian(LinearGaussianParams),
 }
 
 impl SystemSpec {
@@ -21,7 +27,9 @@ impl SystemSpec {
     pub fn name(&self) -> &'static str {
         match self {
             SystemSpec::CarFollowing(_) => "CarFollowing",
+            SystemSpec::CarFollowingDrag(_) => "CarFollowingDrag",
             SystemSpec::Pendulum(_) => "Pendulum",
+            SystemSpec::LinearGaussian(_) => "LinearGaussian",
         }
     }
 
@@ -29,7 +37,9 @@ impl SystemSpec {
     pub fn build(&self) -> Result<AnySystem> {
         Ok(match self {
             SystemSpec::CarFollowing(p) => AnySystem::CarFollowing(CarFollowing::new(p.clone())?),
+            SystemSpec::CarFollowingDrag(p) => AnySystem::CarFollowingDrag(CarFollowingDrag::new(p.clone())?),
             SystemSpec::Pendulum(p) => AnySystem::Pendulum(Pendulum::new(p.clone())?),
+            SystemSpec::LinearGaussian(p) => AnySystem::LinearGaussian(LinearGaussian::new(p)?),
         })
     }
 }
@@ -40,15 +50,21 @@ impl SystemSpec {
 pub enum AnySystem {
     /// The car-following plant.
     CarFollowing(CarFollowing),
+    /// Car-following with drag.
+    CarFollowingDrag(CarFollowingDrag),
     /// The inverted pendulum.
     Pendulum(Pendulum),
+    /// A linear Gaussian plant from the experiment file.
+    LinearGaussian(LinearGaussian),
 }
 
 macro_rules! forward {
     ($self:ident, $s:ident => $e:expr) => {
         match $self {
             AnySystem::CarFollowing($s) => $e,
+            AnySystem::CarFollowingDrag($s) => $e,
             AnySystem::Pendulum($s) => $e,
+            AnySystem::LinearGaussian($s) => $e,
         }
     };
 }

@@ -3,8 +3,9 @@
 
 use ccrl_core::jacobian::JacobianWorkspace;
 use ccrl_core::System;
+use ccrl_systems::linear::{HalfPlane, LinearGaussian, LinearGaussianParams, LinearReward};
 use ccrl_systems::pendulum::PendulumParams;
-use ccrl_systems::{CarFollowing, Pendulum};
+use ccrl_systems::{CarFollowing, CarFollowingDrag, Pendulum};
 use proptest::prelude::*;
 
 /// Relative tolerance of the comparison: central differences with step
@@ -79,6 +80,30 @@ proptest! {
     #[test]
     fn car_following_jacobians(ve in 0.0..30.0f64, vf in 0.0..30.0f64, gap in -5.0..50.0f64, a in -4.0..3.0f64, xi in -5.0..5.0f64) {
         check_plant(&CarFollowing::paper(), &[ve, vf, gap], &[a], &[xi]);
+    }
+
+    #[test]
+    fn car_following_drag_jacobians(ve in 0.0..30.0f64, vf in 0.0..30.0f64, gap in -5.0..50.0f64, a in -4.0..3.0f64, x1 in -5.0..5.0f64, x2 in -5.0..5.0f64) {
+        let p = CarFollowingDrag::new(Default::default()).unwrap();
+        check_plant(&p, &[ve, vf, gap], &[a], &[x1, x2]);
+    }
+
+    /// A random 3-state, 2-action linear plant with quadratic reward terms.
+    #[test]
+    fn linear_gaussian_jacobians(entries in proptest::collection::vec(-2.0..2.0f64, 40), s in proptest::collection::vec(-5.0..5.0f64, 3), a in proptest::collection::vec(-1.0..1.0f64, 2), xi in proptest::collection::vec(-3.0..3.0f64, 2)) {
+        let e = &entries;
+        let rows = |k: usize, r: usize, c: usize| (0..r).map(|i| e[k + i * c..k + (i + 1) * c].to_vec()).collect::<Vec<_>>();
+        let params = LinearGaussianParams {
+            a: rows(0, 3, 3),
+            b: rows(9, 3, 2),
+            d: rows(15, 3, 2),
+            noise_truncation: None,
+            reward: LinearReward { state: e[21..24].to_vec(), action: e[24..26].to_vec(), state_quadratic: Some(rows(26, 3, 3)), action_quadratic: Some(rows(35, 2, 2)) },
+            constraint: HalfPlane { c: e[37..40].to_vec(), d: 0.5 },
+            action_low: vec![-1.0; 2],
+            action_high: vec![1.0; 2],
+        };
+        check_plant(&LinearGaussian::new(&params).unwrap(), &s, &a, &xi);
     }
 
     #[test]
