@@ -10,7 +10,7 @@
 use ccrl_algos::ccac::{Ccac, CcacConfig};
 use ccrl_algos::executor::{Executor, StopRule};
 use ccrl_algos::network::NetworkConfig;
-use ccrl_algos::penalty::{PenaltySchedule, Weighting};
+use ccrl_algos::penalty::{PenaltyRule, Weighting};
 use ccrl_algos::trainer::Trainer;
 use ccrl_core::activation::Activation;
 use ccrl_core::bounds::ActionBounds;
@@ -72,7 +72,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         gamma: 0.98,
         eta: 10.0,
         precision: Precision::F32,
-        penalty: PenaltySchedule::default(),
+        penalty: PenaltyRule::default(),
         weighting: Weighting::Relative,
         actor: NetworkConfig { hidden: vec![32, 32], activation: Activation::Relu },
         critic: NetworkConfig { hidden: vec![32, 32], activation: Activation::Relu },

@@ -21,7 +21,7 @@
 
 use crate::executor::StopRule;
 use crate::network::NetworkConfig;
-use crate::penalty::{PenaltySchedule, Weighting};
+use crate::penalty::{PenaltyRule, Weighting};
 use crate::record::IterationRecord;
 use crate::trainer::Trainer;
 use crate::{Error, Result};
@@ -57,9 +57,11 @@ pub struct CcacConfig {
     /// about halves the time; the plant, adjoint and weights stay f64).
     #[serde(default)]
     pub precision: Precision,
-    /// Penalty factor schedule `b_k` (paper: min(1000 * 1.01^k, 10000)).
+    /// Weight on `grad J_c`: `Adaptive((initial, rate, max))` is CCAC
+    /// (paper: b_k = min(1000 * 1.01^k, 10000)); `Fixed(w)` is the FWP
+    /// baseline with constant weight `w`.
     #[serde(default)]
-    pub penalty: PenaltySchedule,
+    pub penalty: PenaltyRule,
     /// How the two gradients are combined.
     pub weighting: Weighting,
     /// Actor hidden layers (paper: 2 x 64 ReLU).
@@ -145,6 +147,7 @@ pub struct Ccac<'a, S: System> {
     iteration: u64,
     step: Vec<f64>,
     previous: Vec<f64>,
+    name: String,
 }
 
 impl<'a, S: System> Ccac<'a, S> {
@@ -171,6 +174,7 @@ impl<'a, S: System> Ccac<'a, S> {
         config.validate("algorithm")?;
         let rollout = Rollout::new(system, initial, config.rollout_settings())?;
         let (pa, pc) = (actor.net.num_params(), critic.net.num_params());
+        let name = config.penalty.method_name();
         Ok(Self {
             config,
             seed,
@@ -182,6 +186,7 @@ impl<'a, S: System> Ccac<'a, S> {
             iteration: 0,
             step: vec![0.0; pa],
             previous: Vec::with_capacity(pa.max(pc)),
+            name,
         })
     }
 
@@ -262,7 +267,7 @@ fn check_finite(iteration: u64, quantity: &str, values: &[f64]) -> Result<()> {
 
 impl<S: System> Trainer for Ccac<'_, S> {
     fn name(&self) -> &str {
-        "CCAC"
+        &self.name
     }
 
     fn iteration(&self) -> u64 {

@@ -59,6 +59,58 @@ impl PenaltySchedule {
     }
 }
 
+/// Where the weight on `grad J_c` comes from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum PenaltyRule {
+    /// CCAC: `w_k = max(1 - delta - p_s, 0) * b_k`, zero while the
+    /// constraint holds.
+    Adaptive(PenaltySchedule),
+    /// FWP (fixed-weight penalty): the same weight `w` at every iteration,
+    /// whatever the safe probability.
+    Fixed(f64),
+}
+
+impl Default for PenaltyRule {
+    fn default() -> Self {
+        PenaltyRule::Adaptive(PenaltySchedule::default())
+    }
+}
+
+impl PenaltyRule {
+    /// Checks the schedule or that the fixed weight is finite and >= 0.
+    pub fn validate(&self, field: &str) -> Result<()> {
+        match self {
+            PenaltyRule::Adaptive(s) => s.validate(field),
+            PenaltyRule::Fixed(w) if w.is_finite() && *w >= 0.0 => Ok(()),
+            PenaltyRule::Fixed(w) => Err(Error::config(field, format!("fixed weight must be non-negative, got {w}"))),
+        }
+    }
+
+    /// The weight on `grad J_c` at iteration `k` given this iteration's `p_s`.
+    pub fn weight(&self, k: u64, delta: f64, safe_probability: f64) -> f64 {
+        match self {
+            PenaltyRule::Adaptive(s) => s.weight(k, delta, safe_probability),
+            PenaltyRule::Fixed(w) => *w,
+        }
+    }
+
+    /// The penalty factor `b_k` (the fixed weight itself for FWP).
+    pub fn factor(&self, k: u64) -> f64 {
+        match self {
+            PenaltyRule::Adaptive(s) => s.factor(k),
+            PenaltyRule::Fixed(w) => *w,
+        }
+    }
+
+    /// The method's name in reports: `CCAC`, or `FWP-<w>`.
+    pub fn method_name(&self) -> String {
+        match self {
+            PenaltyRule::Adaptive(_) => "CCAC".into(),
+            PenaltyRule::Fixed(w) => format!("FWP-{w}"),
+        }
+    }
+}
+
 /// How `grad J_r` and `grad J_c` are combined with weight `w`.
 ///
 /// The paper says only that "relative weights" are used because the raw

@@ -41,15 +41,20 @@ impl CheckOutcome {
 pub fn check(path: &Path, samples: usize, directions: usize) -> Result<CheckOutcome> {
     let config = ExperimentConfig::load(path).map_err(InputError)?;
     let system = config.system.build().map_err(|e| InputError(e.into()))?;
-    let AlgorithmConfig::Ccac(ccac) = &config.algorithm;
+    let (actor_net, critic_net, trajectories, horizon, gamma, eta) = match &config.algorithm {
+        AlgorithmConfig::Ccac(c) => (c.actor.clone(), c.critic.clone(), c.trajectories, c.horizon, c.gamma, c.eta),
+        // A model-free experiment uses no model gradient, but its plant can be
+        // checked all the same, with CCAC's smoothing constant.
+        AlgorithmConfig::Mfpd(c) => (c.actor.clone(), c.value.clone(), c.trajectories, c.horizon, c.gamma, 10.0),
+    };
     let (n, m) = (system.state_dim(), system.action_dim());
     // Networks of the experiment's shapes but with tanh activations: the
     // rollout objective is then smooth, so finite differences measure the
     // plant's derivatives and not the kinks of ReLU units.
     let smooth = |c: &NetworkConfig| NetworkConfig { hidden: c.hidden.clone(), activation: Activation::Tanh };
     let mut rng = stream(config.seed, Purpose::Init, 0, 0);
-    let actor = Actor::new(smooth(&ccac.actor).build(n, m, &mut rng)?, system.action_bounds().clone())?;
-    let critic = Critic::new(smooth(&ccac.critic).build(n + m, 1, &mut rng)?, n, m)?;
+    let actor = Actor::new(smooth(&actor_net).build(n, m, &mut rng)?, system.action_bounds().clone())?;
+    let critic = Critic::new(smooth(&critic_net).build(n + m, 1, &mut rng)?, n, m)?;
     println!(
         "{}: experiment valid; plant {} with {n} states, {m} actions, {} noise inputs",
         path.display(),
@@ -63,18 +68,18 @@ pub fn check(path: &Path, samples: usize, directions: usize) -> Result<CheckOutc
     // A small rollout of the experiment's horizon, in f64, keeps the check
     // fast and free of single-precision rounding.
     let settings = RolloutSettings {
-        trajectories: 64.min(ccac.trajectories),
-        horizon: ccac.horizon,
+        trajectories: 64.min(trajectories),
+        horizon,
         chunk_size: 32,
-        gamma: ccac.gamma,
-        eta: ccac.eta,
+        gamma,
+        eta,
         precision: Precision::F64,
     };
     let rollout =
         check_rollout_gradients(&system, &config.initial, &actor, &critic, settings, directions, config.seed)?;
     items.extend(rollout.into_iter().map(|i| (i, ROLLOUT_TOLERANCE)));
 
-    println!("{:<22} {:>12} {:>10}  {}", "derivative", "max error", "tolerance", "");
+    println!("{:<22} {:>12} {:>10}", "derivative", "max error", "tolerance");
     for (item, tol) in &items {
         let verdict = if item.max_error <= *tol { "ok".to_string() } else { format!("FAIL at {}", item.worst) };
         println!("{:<22} {:>12.3e} {:>10.0e}  {}", item.name, item.max_error, tol, verdict);
@@ -82,7 +87,7 @@ pub fn check(path: &Path, samples: usize, directions: usize) -> Result<CheckOutc
     println!(
         "(error: |fd - exact| / max(|fd|, |exact|, 1) over {} sampled (state, action, noise) points, and along {directions} random parameter directions of a {}-trajectory rollout with tanh networks)",
         points.len(),
-        64.min(ccac.trajectories)
+        64.min(trajectories)
     );
     Ok(CheckOutcome { items })
 }

@@ -6,7 +6,11 @@ use crate::files::write_json;
 use anyhow::{Context, Result};
 use ccrl_algos::ccac::{Ccac, CcacState};
 use ccrl_algos::executor::Checkpoint;
+use ccrl_algos::mfpd::{Mfpd, MfpdState};
 use ccrl_algos::record::IterationRecord;
+use ccrl_algos::trainer::Trainer;
+use ccrl_core::policy::Actor;
+use ccrl_core::simulator::Simulator;
 use ccrl_core::System;
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -27,12 +31,70 @@ pub struct CheckpointData {
     /// Training time spent up to this checkpoint, s.
     pub elapsed_seconds: f64,
     /// Trainer state.
-    pub state: CcacState,
+    pub state: TrainerState,
     /// Every iteration's record so far.
     pub records: Vec<IterationRecord>,
 }
 
-/// Writes CCAC checkpoints to one file.
+/// The state of any trainer the CLI runs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum TrainerState {
+    /// CCAC or FWP.
+    Ccac(CcacState),
+    /// MF-PD.
+    Mfpd(MfpdState),
+}
+
+impl TrainerState {
+    /// Iterations done.
+    pub fn iteration(&self) -> u64 {
+        match self {
+            TrainerState::Ccac(s) => s.iteration,
+            TrainerState::Mfpd(s) => s.iteration,
+        }
+    }
+}
+
+/// What the CLI needs of a trainer beyond [`Trainer`]: its state for
+/// checkpoints, the policy to evaluate, and the other networks to save.
+pub trait Saveable: Trainer {
+    /// The full state.
+    fn saved_state(&self) -> TrainerState;
+    /// The deterministic policy that is evaluated.
+    fn policy(&self) -> &Actor;
+    /// Other networks worth saving, as (file name, JSON).
+    fn extras(&self) -> Result<Vec<(&'static str, String)>>;
+}
+
+impl<S: System> Saveable for Ccac<'_, S> {
+    fn saved_state(&self) -> TrainerState {
+        TrainerState::Ccac(self.state())
+    }
+    fn policy(&self) -> &Actor {
+        self.actor()
+    }
+    fn extras(&self) -> Result<Vec<(&'static str, String)>> {
+        Ok(vec![("critic.json", serde_json::to_string_pretty(self.critic())?)])
+    }
+}
+
+impl<P: Simulator> Saveable for Mfpd<'_, P> {
+    fn saved_state(&self) -> TrainerState {
+        TrainerState::Mfpd(self.state().clone())
+    }
+    fn policy(&self) -> &Actor {
+        self.actor()
+    }
+    fn extras(&self) -> Result<Vec<(&'static str, String)>> {
+        let st = self.state();
+        Ok(vec![
+            ("reward_value.json", serde_json::to_string_pretty(&st.reward_value)?),
+            ("cost_value.json", serde_json::to_string_pretty(&st.cost_value)?),
+        ])
+    }
+}
+
+/// Writes checkpoints to one file.
 pub struct CheckpointFile {
     path: PathBuf,
     experiment: String,
@@ -46,19 +108,14 @@ impl CheckpointFile {
     }
 }
 
-impl<S: System> Checkpoint<Ccac<'_, S>> for CheckpointFile {
-    fn save(
-        &mut self,
-        trainer: &Ccac<'_, S>,
-        records: &[IterationRecord],
-        elapsed_seconds: f64,
-    ) -> ccrl_algos::Result<()> {
+impl<T: Saveable> Checkpoint<T> for CheckpointFile {
+    fn save(&mut self, trainer: &T, records: &[IterationRecord], elapsed_seconds: f64) -> ccrl_algos::Result<()> {
         let data = CheckpointData {
             format: FORMAT,
             experiment: self.experiment.clone(),
             seed: self.seed,
             elapsed_seconds,
-            state: trainer.state(),
+            state: trainer.saved_state(),
             records: records.to_vec(),
         };
         write_json(&self.path, &data)
@@ -74,12 +131,12 @@ pub fn load(path: &Path) -> Result<CheckpointData> {
     if data.format != FORMAT {
         anyhow::bail!("{}: checkpoint format {} is not supported (expected {FORMAT})", path.display(), data.format);
     }
-    if data.records.len() as u64 != data.state.iteration {
+    if data.records.len() as u64 != data.state.iteration() {
         anyhow::bail!(
             "{}: holds {} records for {} iterations (corrupted?)",
             path.display(),
             data.records.len(),
-            data.state.iteration
+            data.state.iteration()
         );
     }
     Ok(data)

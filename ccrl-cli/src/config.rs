@@ -2,6 +2,7 @@
 
 use anyhow::{Context, Result};
 use ccrl_algos::ccac::CcacConfig;
+use ccrl_algos::mfpd::MfpdConfig;
 use ccrl_core::initial::InitialDistribution;
 use ccrl_core::System;
 use ccrl_systems::SystemSpec;
@@ -40,15 +41,19 @@ fn default_checkpoint_every() -> u64 {
 /// The algorithm and its settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum AlgorithmConfig {
-    /// Chance-constrained actor-critic.
+    /// Model-based actor-critic: CCAC with `penalty: Adaptive(..)`, the FWP
+    /// baseline with `penalty: Fixed(w)`.
     Ccac(CcacConfig),
+    /// The model-free primal-dual baseline.
+    Mfpd(MfpdConfig),
 }
 
 impl AlgorithmConfig {
-    /// The name reports use.
-    pub fn name(&self) -> &'static str {
+    /// The name reports use (`CCAC`, `FWP-20`, `MF-PD`).
+    pub fn name(&self) -> String {
         match self {
-            AlgorithmConfig::Ccac(_) => "CCAC",
+            AlgorithmConfig::Ccac(c) => c.penalty.method_name(),
+            AlgorithmConfig::Mfpd(_) => "MF-PD".into(),
         }
     }
 
@@ -56,6 +61,7 @@ impl AlgorithmConfig {
     pub fn delta(&self) -> f64 {
         match self {
             AlgorithmConfig::Ccac(c) => c.delta,
+            AlgorithmConfig::Mfpd(c) => c.delta,
         }
     }
 
@@ -63,6 +69,7 @@ impl AlgorithmConfig {
     pub fn horizon(&self) -> usize {
         match self {
             AlgorithmConfig::Ccac(c) => c.horizon,
+            AlgorithmConfig::Mfpd(c) => c.horizon,
         }
     }
 
@@ -70,6 +77,23 @@ impl AlgorithmConfig {
     pub fn gamma(&self) -> f64 {
         match self {
             AlgorithmConfig::Ccac(c) => c.gamma,
+            AlgorithmConfig::Mfpd(c) => c.gamma,
+        }
+    }
+
+    /// The stopping rule.
+    pub fn stop(&self) -> &ccrl_algos::executor::StopRule {
+        match self {
+            AlgorithmConfig::Ccac(c) => &c.stop,
+            AlgorithmConfig::Mfpd(c) => &c.stop,
+        }
+    }
+
+    /// The actor's hidden layers.
+    pub fn actor(&self) -> &ccrl_algos::network::NetworkConfig {
+        match self {
+            AlgorithmConfig::Ccac(c) => &c.actor,
+            AlgorithmConfig::Mfpd(c) => &c.actor,
         }
     }
 }
@@ -123,6 +147,7 @@ impl ExperimentConfig {
         self.initial.validate(system.state_dim()).context("initial")?;
         match &self.algorithm {
             AlgorithmConfig::Ccac(c) => c.validate("algorithm")?,
+            AlgorithmConfig::Mfpd(c) => c.validate("algorithm")?,
         }
         let e = &self.evaluation;
         for (field, v) in [

@@ -10,4 +10,5 @@ pub mod metrics;
 pub mod plot;
 pub mod progress;
 pub mod run;
+pub mod suite;
 pub mod summary;

@@ -29,6 +29,30 @@ enum Command {
         /// Continue the interrupted run in this folder from its checkpoint.
         #[arg(long, value_name = "DIR")]
         resume: Option<PathBuf>,
+        /// Replace the experiment's seed.
+        #[arg(long, conflicts_with = "resume")]
+        seed: Option<u64>,
+    },
+    /// Run every run of a suite file (method x threshold x seed), then report.
+    Suite {
+        /// The suite (RON).
+        suite: PathBuf,
+        /// Output folder [default: results/<suite name>/].
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print one independent `ccrl-cli run` command per run instead (for
+        /// GNU parallel or a job array), then the `report` command.
+        #[arg(long)]
+        list: bool,
+    },
+    /// Rebuild tables and figures from the finished run folders in DIR.
+    Report {
+        /// A folder of run folders.
+        dir: PathBuf,
+        /// The suite file, for the trajectory figure and curve selection
+        /// [default: DIR/suite.ron if present].
+        #[arg(long)]
+        suite: Option<PathBuf>,
     },
     /// Check a plant: every num-dual Jacobian and the whole-rollout gradient
     /// against finite differences; exits non-zero above tolerance.
@@ -59,9 +83,11 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run { resume: Some(dir), .. } => run::resume(&dir),
-        Command::Run { experiment, out, force, resume: None } => {
-            run::run(&experiment.expect("clap requires it without --resume"), out, force)
+        Command::Run { experiment, out, force, resume: None, seed } => {
+            run::run_with(&experiment.expect("clap requires it without --resume"), out, force, seed)
         }
+        Command::Suite { suite, out, list } => ccrl_cli::suite::suite(&suite, out, list),
+        Command::Report { dir, suite } => ccrl_cli::suite::report(&dir, suite.as_deref()),
         Command::Eval { dir, trajectories } => run::eval(&dir, trajectories),
         Command::Check { experiment, samples, directions } => {
             match ccrl_cli::check::check(&experiment, samples, directions) {

@@ -1,6 +1,6 @@
 //! The `run` and `eval` commands.
 
-use crate::checkpoint::{self, CheckpointData, CheckpointFile};
+use crate::checkpoint::{self, CheckpointData, CheckpointFile, Saveable, TrainerState};
 use crate::config::{AlgorithmConfig, ExperimentConfig};
 use crate::files::{write_atomic, write_json};
 use crate::metrics::MetricsCsv;
@@ -10,6 +10,7 @@ use crate::summary::Summary;
 use anyhow::{Context, Result};
 use ccrl_algos::ccac::Ccac;
 use ccrl_algos::executor::Executor;
+use ccrl_algos::mfpd::Mfpd;
 use ccrl_algos::observer::StopReason;
 use ccrl_algos::record::IterationRecord;
 use ccrl_core::evaluation::{estimate_reward, estimate_safety, SimulationSettings};
@@ -23,7 +24,6 @@ use std::time::Instant;
 pub struct InputError(pub anyhow::Error);
 
 const POLICY_FILE: &str = "policy.json";
-const CRITIC_FILE: &str = "critic.json";
 const EXPERIMENT_FILE: &str = "experiment.ron";
 const SUMMARY_FILE: &str = "summary.json";
 const METRICS_FILE: &str = "metrics.csv";
@@ -31,7 +31,16 @@ const CHECKPOINT_FILE: &str = "checkpoint.json";
 
 /// `ccrl-cli run`: a fresh run of the experiment at `path`.
 pub fn run(path: &Path, out: Option<PathBuf>, force: bool) -> Result<()> {
-    let config = ExperimentConfig::load(path).map_err(InputError)?;
+    run_with(path, out, force, None)
+}
+
+/// `ccrl-cli run`, with the experiment's seed replaced by `seed` if given
+/// (suites run one experiment at several seeds).
+pub fn run_with(path: &Path, out: Option<PathBuf>, force: bool, seed: Option<u64>) -> Result<()> {
+    let mut config = ExperimentConfig::load(path).map_err(InputError)?;
+    if let Some(seed) = seed {
+        config.seed = seed;
+    }
     let out = out.unwrap_or_else(|| Path::new("results").join(&config.name));
     if !force {
         if out.join(SUMMARY_FILE).exists() {
@@ -78,7 +87,7 @@ pub fn resume(dir: &Path) -> Result<()> {
         ))
         .into());
     }
-    eprintln!("resuming {} at iteration {} -> {}", config.name, data.state.iteration, dir.display());
+    eprintln!("resuming {} at iteration {} -> {}", config.name, data.state.iteration(), dir.display());
     train(&config, dir, Some(data))
 }
 
@@ -86,18 +95,51 @@ pub fn resume(dir: &Path) -> Result<()> {
 /// output into `out`.
 fn train(config: &ExperimentConfig, out: &Path, resume: Option<CheckpointData>) -> Result<()> {
     let system = config.system.build().map_err(|e| InputError(e.into()))?;
-    let AlgorithmConfig::Ccac(ccac) = &config.algorithm;
-    let (trainer, records, elapsed) = match resume {
-        None => {
-            let t = Ccac::new(&system, &config.initial, ccac.clone(), config.seed).map_err(|e| InputError(e.into()))?;
-            (t, Vec::new(), 0.0)
-        }
-        Some(data) => {
-            let t = Ccac::from_state(&system, &config.initial, ccac.clone(), config.seed, data.state)
-                .map_err(|e| InputError(anyhow::Error::from(e).context("checkpoint does not fit the experiment")))?;
-            (t, data.records, data.elapsed_seconds)
-        }
+    let (records, elapsed, state) = match resume {
+        None => (Vec::new(), 0.0, None),
+        Some(d) => (d.records, d.elapsed_seconds, Some(d.state)),
     };
+    let misfit =
+        |e: ccrl_algos::Error| InputError(anyhow::Error::from(e).context("checkpoint does not fit the experiment"));
+    let wrong_kind =
+        || InputError(anyhow::anyhow!("checkpoint was written by another algorithm than the experiment's"));
+    match &config.algorithm {
+        AlgorithmConfig::Ccac(c) => {
+            let trainer = match state {
+                None => {
+                    Ccac::new(&system, &config.initial, c.clone(), config.seed).map_err(|e| InputError(e.into()))?
+                }
+                Some(TrainerState::Ccac(s)) => {
+                    Ccac::from_state(&system, &config.initial, c.clone(), config.seed, s).map_err(misfit)?
+                }
+                Some(_) => return Err(wrong_kind().into()),
+            };
+            finish(config, out, trainer, records, elapsed)
+        }
+        AlgorithmConfig::Mfpd(c) => {
+            let trainer = match state {
+                None => {
+                    Mfpd::new(&system, &config.initial, c.clone(), config.seed).map_err(|e| InputError(e.into()))?
+                }
+                Some(TrainerState::Mfpd(s)) => {
+                    Mfpd::from_state(&system, &config.initial, c.clone(), config.seed, s).map_err(misfit)?
+                }
+                Some(_) => return Err(wrong_kind().into()),
+            };
+            finish(config, out, trainer, records, elapsed)
+        }
+    }
+}
+
+/// Runs `trainer` to its stopping rule with progress, metrics and
+/// checkpoints, then saves, evaluates and plots.
+fn finish<T: Saveable>(
+    config: &ExperimentConfig,
+    out: &Path,
+    trainer: T,
+    records: Vec<IterationRecord>,
+    elapsed: f64,
+) -> Result<()> {
     // The metrics file restarts from what the checkpoint holds: rows of
     // iterations after it are redone.
     let mut csv = MetricsCsv::create(&out.join(METRICS_FILE))?;
@@ -106,16 +148,18 @@ fn train(config: &ExperimentConfig, out: &Path, resume: Option<CheckpointData>) 
     }
     let mut saver = CheckpointFile::new(&out.join(CHECKPOINT_FILE), &config.name, config.seed);
     let mut progress = Progress::new(config.algorithm.delta());
-    let outcome = Executor::new(trainer, ccac.stop.clone())
+    let outcome = Executor::new(trainer, config.algorithm.stop().clone())
         .resume(records, elapsed)
         .add_observer(&mut progress)
         .add_observer(&mut csv)
         .checkpointing(config.checkpoint_every, &mut saver)
         .run()
         .context("training failed; the last good checkpoint is kept")?;
-    let actor = outcome.trainer.actor().clone();
+    let actor = outcome.trainer.policy().clone();
     write_json(&out.join(POLICY_FILE), &actor)?;
-    write_json(&out.join(CRITIC_FILE), outcome.trainer.critic())?;
+    for (name, json) in outcome.trainer.extras()? {
+        write_atomic(&out.join(name), json.as_bytes())?;
+    }
 
     let reason = match outcome.reason {
         StopReason::MaxIterations => "max_iterations",
@@ -182,7 +226,7 @@ fn evaluate(
     }
     Ok(Summary {
         experiment: config.name.clone(),
-        algorithm: config.algorithm.name().into(),
+        algorithm: config.algorithm.name(),
         delta,
         threshold: 1.0 - delta,
         iterations: records.len() as u64,
@@ -209,12 +253,13 @@ fn plot_run(config: &ExperimentConfig, records: &[IterationRecord], out: &Path) 
     let reward: Vec<f64> = records.iter().map(|r| r.reward_objective).collect();
     let safe: Vec<f64> = records.iter().map(|r| r.safe_probability).collect();
     let threshold = 1.0 - config.algorithm.delta();
+    let method = config.algorithm.name();
     let panels = [
         Panel {
             title: "Reward objective J_r",
             x_label: "iteration",
             y_label: "J_r (N-step return + critic)",
-            series: vec![Series { label: config.algorithm.name(), x: &x, y: &reward }],
+            series: vec![Series { label: &method, x: &x, y: &reward }],
             bands: vec![],
             reference: None,
         },
@@ -222,7 +267,7 @@ fn plot_run(config: &ExperimentConfig, records: &[IterationRecord], out: &Path) 
             title: "Safe probability (training rollouts)",
             x_label: "iteration",
             y_label: "p_s",
-            series: vec![Series { label: config.algorithm.name(), x: &x, y: &safe }],
+            series: vec![Series { label: &method, x: &x, y: &safe }],
             bands: vec![],
             reference: Some((threshold, "threshold 1 - delta")),
         },

@@ -16,6 +16,9 @@ use crate::rollout::{ActorGradient, GradientRequest, Rollout, RolloutSettings};
 use crate::{Result, System};
 use rand::RngExt;
 
+/// A point a plant is checked at: state, action and noise.
+pub type Point = (Vec<f64>, Vec<f64>, Vec<f64>);
+
 /// The largest disagreement found for one derivative.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CheckItem {
@@ -56,7 +59,7 @@ pub fn sample_points<S: System>(
     actor: &Actor,
     samples: usize,
     seed: u64,
-) -> Result<Vec<(Vec<f64>, Vec<f64>, Vec<f64>)>> {
+) -> Result<Vec<Point>> {
     initial.validate(system.state_dim())?;
     let (n, m, q) = (system.state_dim(), system.action_dim(), system.noise_dim());
     let mut rng = stream(seed, Purpose::Other, 0, 0);
@@ -89,7 +92,7 @@ pub fn sample_points<S: System>(
 
 /// Compares `df/ds`, `df/da`, `df/dxi`, `dr/ds`, `dr/da` and `dh/ds` from
 /// dual numbers with central differences at every point.
-pub fn check_jacobians<S: System>(system: &S, points: &[(Vec<f64>, Vec<f64>, Vec<f64>)]) -> Vec<CheckItem> {
+pub fn check_jacobians<S: System>(system: &S, points: &[Point]) -> Vec<CheckItem> {
     let (n, m, q) = (system.state_dim(), system.action_dim(), system.noise_dim());
     let mut ws = JacobianWorkspace::new(system);
     let mut tr = ws.new_transition();

@@ -29,6 +29,7 @@ pub mod rng;
 pub mod rollout;
 pub mod scalar;
 pub mod schedule;
+pub mod simulator;
 pub mod squash;
 pub mod stats;
 pub mod system;

@@ -9,7 +9,7 @@
 //! theta' = theta + dt omega'
 //! ```
 //!
-//! Reward `-((theta - theta_target)^2 + 0.1 omega^2 + 0.001 u^2)`: the
+//! Reward `-((theta - theta_target)^2 + 0.1 omega^2 + c_u u^2)`: the
 //! pendulum is asked to lean towards `theta_target`, close to the safe
 //! limit, so the chance constraint `|theta| < theta_max` (written smoothly
 //! as `h = theta^2 - theta_max^2`) is what holds it back.
@@ -42,6 +42,8 @@ pub struct PendulumParams {
     pub max_angle: f64,
     /// Angle the reward asks for, rad.
     pub target_angle: f64,
+    /// Reward cost per squared N m of torque.
+    pub torque_cost: f64,
 }
 
 impl Default for PendulumParams {
@@ -56,6 +58,7 @@ impl Default for PendulumParams {
             noise_std: 1.0,
             max_angle: 0.5,
             target_angle: 0.4,
+            torque_cost: 1e-4,
         }
     }
 }
@@ -81,6 +84,9 @@ impl Pendulum {
             if !(v.is_finite() && v > 0.0) {
                 return Err(Error::invalid(what, format!("must be positive, got {v}")));
             }
+        }
+        if !(params.torque_cost.is_finite() && params.torque_cost >= 0.0) {
+            return Err(Error::invalid("pendulum.torque_cost", "must be non-negative"));
         }
         if !params.target_angle.is_finite() {
             return Err(Error::invalid("pendulum.target_angle", "must be finite"));
@@ -124,7 +130,7 @@ impl System for Pendulum {
     #[inline]
     fn reward<D: Real>(&self, s: &[D], a: &[D]) -> D {
         let off = s[0] - self.params.target_angle;
-        -(off * off + s[1] * s[1] * 0.1 + a[0] * a[0] * 0.001)
+        -(off * off + s[1] * s[1] * 0.1 + a[0] * a[0] * self.params.torque_cost)
     }
 
     #[inline]

@@ -53,7 +53,8 @@ fn car_following_from_matrices_gives_the_same_trajectories() {
 
 #[test]
 fn shape_errors_name_the_field_and_the_expected_shape() {
-    let cases: Vec<(Box<dyn Fn(&mut LinearGaussianParams)>, &str)> = vec![
+    type Mutation = Box<dyn Fn(&mut LinearGaussianParams)>;
+    let cases: Vec<(Mutation, &str)> = vec![
         (Box::new(|p| p.a[1].push(0.0)), "linear_gaussian.a[1]: expected 3 columns, got 4"),
         (Box::new(|p| p.b.pop().map(|_| ()).unwrap_or(())), "linear_gaussian.b: expected 3 rows, got 2"),
         (Box::new(|p| p.d[2] = vec![0.1, 0.2]), "linear_gaussian.d[2]: expected 1 columns, got 2"),

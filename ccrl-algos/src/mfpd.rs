@@ -1,0 +1,503 @@
+//! MF-PD: the model-free primal-dual baseline (Paternain, Calvo-Fullana,
+//! Chamon and Ribeiro, "Safe Policies for Reinforcement Learning via
+//! Primal-Dual Methods", 2019), as the CCAC paper compares against it.
+//!
+//! A stochastic Gaussian policy `u ~ N(mu_theta(s), sigma_k^2)`, squashed
+//! into the action box, explores; the policy gradient is the likelihood
+//! ratio (score function) `grad log pi(u|s) * advantage`, with learned value
+//! baselines for the discounted reward-to-go and the cost-to-go. The chance
+//! constraint is replaced by Boole's bound
+//! `J_c = E[sum_t 1{h(s_{t+1}) >= 0}] <= delta`, handled by the Lagrangian
+//! `J_r - lambda (J_c - delta)` with projected dual ascent on `lambda >= 0`.
+//!
+//! # Requirements on the problem
+//! Only a [`Simulator`]: the plant is stepped on `f64` and never
+//! differentiated. MF-PD is generic over `Simulator`, which exposes no
+//! dual-number evaluation, so it cannot use model gradients by construction.
+//!
+//! # Reference
+//! Paternain et al. 2019; CCAC paper section IV (baseline "MF-PD"). The
+//! policy is evaluated deterministically, by its mean action.
+
+use crate::executor::StopRule;
+use crate::network::NetworkConfig;
+use crate::record::IterationRecord;
+use crate::trainer::Trainer;
+use crate::{Error, Result};
+use ccrl_core::adam::Adam;
+use ccrl_core::initial::InitialDistribution;
+use ccrl_core::mlp::{Mlp, MlpScratch, MlpTape};
+use ccrl_core::noise::standard_normal;
+use ccrl_core::policy::Actor;
+use ccrl_core::rng::{stream, Purpose};
+use ccrl_core::schedule::Schedule;
+use ccrl_core::simulator::Simulator;
+use faer::MatRef;
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// Every hyper-parameter of MF-PD.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MfpdConfig {
+    /// Allowed failure probability; the Boole bound is `J_c <= delta`.
+    pub delta: f64,
+    /// Trajectories per iteration.
+    pub trajectories: usize,
+    /// Rollout length and constraint horizon `N`.
+    pub horizon: usize,
+    /// Trajectories per parallel chunk.
+    #[serde(default = "default_chunk_size")]
+    pub chunk_size: usize,
+    /// Discount factor.
+    pub gamma: f64,
+    /// Mean network's hidden layers.
+    #[serde(default)]
+    pub actor: NetworkConfig,
+    /// Hidden layers of each value baseline.
+    #[serde(default)]
+    pub value: NetworkConfig,
+    /// Standard deviation of the exploration noise, in the units of the
+    /// network's raw (pre-squash) output, per iteration.
+    pub exploration_std: Schedule,
+    /// Actor learning rate per iteration.
+    pub actor_lr: Schedule,
+    /// Value-baseline learning rate per iteration.
+    pub value_lr: Schedule,
+    /// Step size of the dual ascent on `lambda`.
+    pub dual_lr: f64,
+    /// Starting multiplier `lambda_0 >= 0`.
+    #[serde(default)]
+    pub initial_multiplier: f64,
+    /// When to stop.
+    pub stop: StopRule,
+}
+
+fn default_chunk_size() -> usize {
+    256
+}
+
+impl MfpdConfig {
+    /// Checks every range; errors name the field under `field`.
+    pub fn validate(&self, field: &str) -> Result<()> {
+        let bad = |f: &str, m: String| Err(Error::config(format!("{field}.{f}"), m));
+        if !(self.delta > 0.0 && self.delta < 1.0) {
+            return bad("delta", format!("must lie in (0, 1), got {}", self.delta));
+        }
+        for (f, v) in [("trajectories", self.trajectories), ("horizon", self.horizon), ("chunk_size", self.chunk_size)]
+        {
+            if v == 0 {
+                return bad(f, "must be at least 1".into());
+            }
+        }
+        if !(self.gamma > 0.0 && self.gamma <= 1.0) {
+            return bad("gamma", format!("must lie in (0, 1], got {}", self.gamma));
+        }
+        if !(self.dual_lr.is_finite() && self.dual_lr >= 0.0) {
+            return bad("dual_lr", format!("must be non-negative, got {}", self.dual_lr));
+        }
+        if !(self.initial_multiplier.is_finite() && self.initial_multiplier >= 0.0) {
+            return bad("initial_multiplier", format!("must be non-negative, got {}", self.initial_multiplier));
+        }
+        self.actor.validate(&format!("{field}.actor"))?;
+        self.value.validate(&format!("{field}.value"))?;
+        for (f, s) in
+            [("exploration_std", &self.exploration_std), ("actor_lr", &self.actor_lr), ("value_lr", &self.value_lr)]
+        {
+            s.validate(&format!("{field}.{f}")).map_err(|e| match e {
+                ccrl_core::Error::Invalid { what, message } => Error::config(what, message),
+                other => other.into(),
+            })?;
+        }
+        self.stop.validate(&format!("{field}.stop"))
+    }
+}
+
+/// Everything that determines the rest of an MF-PD run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct MfpdState {
+    /// Mean policy.
+    pub actor: Actor,
+    /// Baseline for the discounted reward-to-go, `V_r(s)`.
+    pub reward_value: Mlp,
+    /// Baseline for the cost-to-go, `V_c(s, t / N)`.
+    pub cost_value: Mlp,
+    /// Optimiser of the actor.
+    pub actor_opt: Adam,
+    /// Optimiser of `V_r`.
+    pub reward_value_opt: Adam,
+    /// Optimiser of `V_c`.
+    pub cost_value_opt: Adam,
+    /// Lagrange multiplier.
+    pub multiplier: f64,
+    /// Iterations done.
+    pub iteration: u64,
+}
+
+/// The estimates and gradients of one MF-PD rollout.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MfpdEstimate {
+    /// Joint safe probability of the stochastic policy.
+    pub safe_probability: f64,
+    /// `mean(sum_{t<N} gamma^t r_t + gamma^N V_r(s_N))`.
+    pub reward_objective: f64,
+    /// `mean(sum_{t<N} 1{h(s_{t+1}) >= 0})`, the Boole bound.
+    pub constraint_objective: f64,
+    /// Score-function estimate of `grad_theta (J_r - lambda J_c)`.
+    pub actor_gradient: Vec<f64>,
+    /// Gradient of the reward baseline's squared error.
+    pub reward_value_gradient: Vec<f64>,
+    /// Gradient of the cost baseline's squared error.
+    pub cost_value_gradient: Vec<f64>,
+    /// Mean squared error of the reward baseline.
+    pub reward_value_loss: f64,
+}
+
+struct Chunk {
+    rows: usize,
+    states: Vec<f64>,
+    raw: Vec<f64>,
+    mean: Vec<f64>,
+    rewards: Vec<f64>,
+    costs: Vec<f64>,
+    safe: Vec<bool>,
+    actor_tapes: Vec<MlpTape>,
+    rv_tapes: Vec<MlpTape>,
+    cv_inputs: Vec<f64>,
+    cv_tapes: Vec<MlpTape>,
+    scratch_actor: MlpScratch,
+    scratch_rv: MlpScratch,
+    scratch_cv: MlpScratch,
+    cot: Vec<f64>,
+    rv_cot: Vec<f64>,
+    cv_cot: Vec<f64>,
+    actor_grad: Vec<f64>,
+    rv_grad: Vec<f64>,
+    cv_grad: Vec<f64>,
+    sums: [f64; 4],
+}
+
+/// The MF-PD trainer on simulator `P`.
+pub struct Mfpd<'a, P: Simulator> {
+    plant: &'a P,
+    initial: &'a InitialDistribution,
+    config: MfpdConfig,
+    seed: u64,
+    state: MfpdState,
+    chunks: Vec<Chunk>,
+}
+
+impl<'a, P: Simulator> Mfpd<'a, P> {
+    /// A trainer with freshly initialised networks.
+    pub fn new(plant: &'a P, initial: &'a InitialDistribution, config: MfpdConfig, seed: u64) -> Result<Self> {
+        config.validate("algorithm")?;
+        initial.validate(plant.state_dim())?;
+        let (n, m) = (plant.state_dim(), plant.action_dim());
+        let mut rng = stream(seed, Purpose::Init, 0, 0);
+        let actor = Actor::new(config.actor.build(n, m, &mut rng)?, plant.action_bounds().clone())?;
+        let reward_value = config.value.build(n, 1, &mut rng)?;
+        let cost_value = config.value.build(n + 1, 1, &mut rng)?;
+        let state = MfpdState {
+            actor_opt: Adam::new(actor.net.num_params()),
+            reward_value_opt: Adam::new(reward_value.num_params()),
+            cost_value_opt: Adam::new(cost_value.num_params()),
+            actor,
+            reward_value,
+            cost_value,
+            multiplier: config.initial_multiplier,
+            iteration: 0,
+        };
+        Ok(Self { plant, initial, config, seed, state, chunks: Vec::new() })
+    }
+
+    /// Continues from a saved state.
+    pub fn from_state(
+        plant: &'a P,
+        initial: &'a InitialDistribution,
+        config: MfpdConfig,
+        seed: u64,
+        state: MfpdState,
+    ) -> Result<Self> {
+        let mut t = Self::new(plant, initial, config, seed)?;
+        let actor = state.actor.clone().validate()?;
+        let fits = actor.net.sizes() == t.state.actor.net.sizes()
+            && state.reward_value.sizes() == t.state.reward_value.sizes()
+            && state.cost_value.sizes() == t.state.cost_value.sizes()
+            && state.actor_opt.len() == actor.net.num_params()
+            && state.reward_value_opt.len() == state.reward_value.num_params()
+            && state.cost_value_opt.len() == state.cost_value.num_params()
+            && state.iteration <= t.config.stop.max_iterations;
+        if !fits {
+            return Err(Error::config("checkpoint", "its networks or optimisers do not match the experiment"));
+        }
+        t.state = MfpdState { actor, ..state };
+        Ok(t)
+    }
+
+    /// The state a checkpoint needs.
+    pub fn state(&self) -> &MfpdState {
+        &self.state
+    }
+
+    /// The mean policy (what is evaluated).
+    pub fn actor(&self) -> &Actor {
+        &self.state.actor
+    }
+
+    /// The mean policy, mutable (tests set parameters directly).
+    pub fn actor_mut(&mut self) -> &mut Actor {
+        &mut self.state.actor
+    }
+
+    /// One rollout of the stochastic policy at iteration `iteration` and the
+    /// gradients it gives, without updating anything.
+    pub fn estimate(&mut self, iteration: u64) -> Result<MfpdEstimate> {
+        let cfg = &self.config;
+        let (n, m, q) = (self.plant.state_dim(), self.plant.action_dim(), self.plant.noise_dim());
+        let (cap, big_n) = (cfg.chunk_size, cfg.horizon);
+        let count = cfg.trajectories.div_ceil(cap);
+        let st = &self.state;
+        if self.chunks.len() != count {
+            self.chunks = (0..count)
+                .map(|_| Chunk {
+                    rows: 0,
+                    states: vec![0.0; (big_n + 1) * cap * n],
+                    raw: vec![0.0; big_n * cap * m],
+                    mean: vec![0.0; big_n * cap * m],
+                    rewards: vec![0.0; big_n * cap],
+                    costs: vec![0.0; big_n * cap],
+                    safe: vec![true; cap],
+                    actor_tapes: (0..big_n).map(|_| st.actor.net.new_tape(cap)).collect(),
+                    rv_tapes: (0..=big_n).map(|_| st.reward_value.new_tape(cap)).collect(),
+                    cv_inputs: vec![0.0; big_n * cap * (n + 1)],
+                    cv_tapes: (0..big_n).map(|_| st.cost_value.new_tape(cap)).collect(),
+                    scratch_actor: st.actor.net.new_scratch(cap),
+                    scratch_rv: st.reward_value.new_scratch(cap),
+                    scratch_cv: st.cost_value.new_scratch(cap),
+                    cot: vec![0.0; cap * m],
+                    rv_cot: vec![0.0; cap],
+                    cv_cot: vec![0.0; cap],
+                    actor_grad: vec![0.0; st.actor.net.num_params()],
+                    rv_grad: vec![0.0; st.reward_value.num_params()],
+                    cv_grad: vec![0.0; st.cost_value.num_params()],
+                    sums: [0.0; 4],
+                })
+                .collect();
+        }
+        let sigma = cfg.exploration_std.at(iteration);
+        let (plant, initial, seed, total) = (self.plant, self.initial, self.seed, cfg.trajectories);
+        self.chunks.par_iter_mut().enumerate().for_each(|(c, ch)| {
+            let rows = cap.min(total - c * cap);
+            ch.rows = rows;
+            let mut rng = stream(seed, Purpose::Train, iteration, c as u64);
+            let (mut s, mut a, mut next, mut xi) = (vec![0.0; n], vec![0.0; m], vec![0.0; n], vec![0.0; q]);
+            for i in 0..rows {
+                initial.sample(&mut rng, &mut s);
+                for (j, v) in s.iter().enumerate() {
+                    ch.states[i + j * rows] = *v;
+                }
+            }
+            ch.safe[..rows].fill(true);
+            let squash = st.actor.squash();
+            for t in 0..big_n {
+                let so = t * cap * n;
+                let x = MatRef::from_column_major_slice(&ch.states[so..so + rows * n], rows, n);
+                st.actor.net.forward(x, &mut ch.actor_tapes[t]);
+                let mo = t * cap * m;
+                ch.mean[mo..mo + rows * m].copy_from_slice(ch.actor_tapes[t].output());
+                for v in 0..rows * m {
+                    ch.raw[mo + v] = ch.mean[mo + v] + sigma * standard_normal(&mut rng);
+                }
+                for i in 0..rows {
+                    for (j, v) in s.iter_mut().enumerate() {
+                        *v = ch.states[so + i + j * rows];
+                    }
+                    for (k, ak) in a.iter_mut().enumerate() {
+                        *ak = squash.apply(k, ch.raw[mo + i + k * rows]);
+                    }
+                    plant.draw_noise(&mut rng, &mut xi);
+                    plant.simulate(&s, &a, &xi, &mut next);
+                    ch.rewards[t * cap + i] = plant.reward_of(&s, &a);
+                    let h = plant.constraint_of(&next);
+                    let unsafe_now = h >= 0.0 || h.is_nan();
+                    ch.costs[t * cap + i] = if unsafe_now { 1.0 } else { 0.0 };
+                    ch.safe[i] &= !unsafe_now;
+                    for (j, v) in next.iter().enumerate() {
+                        ch.states[so + cap * n + i + j * rows] = *v;
+                    }
+                }
+            }
+            // Baselines at every visited state.
+            for t in 0..=big_n {
+                let so = t * cap * n;
+                let x = MatRef::from_column_major_slice(&ch.states[so..so + rows * n], rows, n);
+                st.reward_value.forward(x, &mut ch.rv_tapes[t]);
+                if t < big_n {
+                    let co = t * cap * (n + 1);
+                    let block = &mut ch.cv_inputs[co..co + rows * (n + 1)];
+                    block[..rows * n].copy_from_slice(&ch.states[so..so + rows * n]);
+                    block[rows * n..].fill(t as f64 / big_n as f64);
+                    let xc = MatRef::from_column_major_slice(&ch.cv_inputs[co..co + rows * (n + 1)], rows, n + 1);
+                    st.cost_value.forward(xc, &mut ch.cv_tapes[t]);
+                }
+            }
+            // Returns-to-go backwards in time, and the gradients step by step.
+            ch.actor_grad.fill(0.0);
+            ch.rv_grad.fill(0.0);
+            ch.cv_grad.fill(0.0);
+            let mut y_r: Vec<f64> = ch.rv_tapes[big_n].output().to_vec();
+            let mut y_c = vec![0.0; rows];
+            let (inv_m, inv_mn) = (1.0 / total as f64, 1.0 / (total * big_n) as f64);
+            let (mut rv_loss, mut cost_sum) = (0.0, 0.0);
+            let lambda = st.multiplier;
+            for t in (0..big_n).rev() {
+                let discount = cfg.gamma.powi(t as i32);
+                let mo = t * cap * m;
+                let so = t * cap * n;
+                for i in 0..rows {
+                    y_r[i] = ch.rewards[t * cap + i] + cfg.gamma * y_r[i];
+                    y_c[i] += ch.costs[t * cap + i];
+                    let (vr, vc) = (ch.rv_tapes[t].output()[i], ch.cv_tapes[t].output()[i]);
+                    let advantage = discount * (y_r[i] - vr) - lambda * (y_c[i] - vc);
+                    for k in 0..m {
+                        let v = i + k * rows;
+                        ch.cot[v] = (ch.raw[mo + v] - ch.mean[mo + v]) / (sigma * sigma) * advantage * inv_m;
+                    }
+                    ch.rv_cot[i] = (vr - y_r[i]) * inv_mn;
+                    ch.cv_cot[i] = (vc - y_c[i]) * inv_mn;
+                    rv_loss += (vr - y_r[i]).powi(2);
+                }
+                let x = MatRef::from_column_major_slice(&ch.states[so..so + rows * n], rows, n);
+                st.actor.net.backward(
+                    x,
+                    &ch.actor_tapes[t],
+                    &ch.cot[..rows * m],
+                    Some(&mut ch.actor_grad),
+                    None,
+                    &mut ch.scratch_actor,
+                );
+                st.reward_value.backward(
+                    x,
+                    &ch.rv_tapes[t],
+                    &ch.rv_cot[..rows],
+                    Some(&mut ch.rv_grad),
+                    None,
+                    &mut ch.scratch_rv,
+                );
+                let co = t * cap * (n + 1);
+                let xc = MatRef::from_column_major_slice(&ch.cv_inputs[co..co + rows * (n + 1)], rows, n + 1);
+                st.cost_value.backward(
+                    xc,
+                    &ch.cv_tapes[t],
+                    &ch.cv_cot[..rows],
+                    Some(&mut ch.cv_grad),
+                    None,
+                    &mut ch.scratch_cv,
+                );
+            }
+            cost_sum += y_c.iter().sum::<f64>();
+            let safe = ch.safe[..rows].iter().filter(|s| **s).count() as f64;
+            ch.sums = [y_r.iter().sum(), cost_sum, rv_loss, safe];
+        });
+        let mut est = MfpdEstimate {
+            safe_probability: 0.0,
+            reward_objective: 0.0,
+            constraint_objective: 0.0,
+            actor_gradient: vec![0.0; self.state.actor.net.num_params()],
+            reward_value_gradient: vec![0.0; self.state.reward_value.num_params()],
+            cost_value_gradient: vec![0.0; self.state.cost_value.num_params()],
+            reward_value_loss: 0.0,
+        };
+        for ch in &self.chunks {
+            est.reward_objective += ch.sums[0];
+            est.constraint_objective += ch.sums[1];
+            est.reward_value_loss += ch.sums[2];
+            est.safe_probability += ch.sums[3];
+            for (acc, g) in [
+                (&mut est.actor_gradient, &ch.actor_grad),
+                (&mut est.reward_value_gradient, &ch.rv_grad),
+                (&mut est.cost_value_gradient, &ch.cv_grad),
+            ] {
+                for (a, v) in acc.iter_mut().zip(g.iter()) {
+                    *a += v;
+                }
+            }
+        }
+        let total = cfg.trajectories as f64;
+        est.reward_objective /= total;
+        est.constraint_objective /= total;
+        est.safe_probability /= total;
+        est.reward_value_loss /= total * big_n as f64;
+        Ok(est)
+    }
+}
+
+impl<P: Simulator> Trainer for Mfpd<'_, P> {
+    fn name(&self) -> &str {
+        "MF-PD"
+    }
+
+    fn iteration(&self) -> u64 {
+        self.state.iteration
+    }
+
+    fn next_iter(&mut self, wall_seconds: f64) -> Result<IterationRecord> {
+        let k = self.state.iteration;
+        let est = self.estimate(k)?;
+        let finite = |what: &str, v: &[f64]| {
+            if v.iter().all(|x| x.is_finite()) {
+                Ok(())
+            } else {
+                Err(Error::Diverged { iteration: k, quantity: what.into() })
+            }
+        };
+        finite("reward objective J_r", &[est.reward_objective])?;
+        finite("actor gradient", &est.actor_gradient)?;
+        finite("value gradients", &est.reward_value_gradient)?;
+        finite("value gradients", &est.cost_value_gradient)?;
+        let cfg = &self.config;
+        let (actor_lr, value_lr) = (cfg.actor_lr.at(k), cfg.value_lr.at(k));
+        let before: Vec<f64> = self.state.actor.net.params().to_vec();
+        let ascent: Vec<f64> = est.actor_gradient.iter().map(|g| -g).collect();
+        let st = &mut self.state;
+        st.actor_opt.descend(st.actor.net.params_mut(), &ascent, actor_lr);
+        st.reward_value_opt.descend(st.reward_value.params_mut(), &est.reward_value_gradient, value_lr);
+        st.cost_value_opt.descend(st.cost_value.params_mut(), &est.cost_value_gradient, value_lr);
+        st.multiplier = dual_step(st.multiplier, cfg.dual_lr, est.constraint_objective, cfg.delta);
+        finite("actor parameters", st.actor.net.params())?;
+        let change: f64 = st.actor.net.params().iter().zip(&before).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
+        let norm: f64 = before.iter().map(|b| b * b).sum::<f64>().sqrt();
+        st.iteration += 1;
+        Ok(IterationRecord {
+            iteration: k,
+            wall_seconds,
+            safe_probability: est.safe_probability,
+            reward_objective: est.reward_objective,
+            constraint_objective: est.constraint_objective,
+            penalty_factor: cfg.dual_lr,
+            penalty_weight: st.multiplier,
+            critic_loss: est.reward_value_loss,
+            actor_lr,
+            critic_lr: value_lr,
+            update_size: change / norm.max(f64::MIN_POSITIVE),
+        })
+    }
+}
+
+/// Projected dual ascent: `max(0, lambda + step (J_c - delta))`.
+pub fn dual_step(lambda: f64, step: f64, constraint_objective: f64, delta: f64) -> f64 {
+    (lambda + step * (constraint_objective - delta)).max(0.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::dual_step;
+
+    #[test]
+    fn dual_ascent_rises_on_violation_falls_otherwise_and_stays_non_negative() {
+        assert!((dual_step(1.0, 0.5, 0.3, 0.1) - 1.1).abs() < 1e-15);
+        assert!((dual_step(1.0, 0.5, 0.0, 0.1) - 0.95).abs() < 1e-15);
+        assert_eq!(dual_step(0.02, 0.5, 0.0, 0.1), 0.0);
+        assert_eq!(dual_step(0.0, 10.0, 0.1, 0.1), 0.0);
+    }
+}

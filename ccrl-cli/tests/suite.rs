@@ -1,0 +1,116 @@
+//! End-to-end: a tiny suite (CCAC, FWP and MF-PD at two seeds) runs, writes
+//! its tables and figures, lists independent commands, and `report`
+//! rebuilds the same tables from the run folders.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_ccrl-cli"))
+}
+
+fn model_based(name: &str, penalty: &str) -> String {
+    format!(
+        r#"(
+    name: "{name}",
+    system: CarFollowing(()),
+    initial: UniformBox(low: [4.0, 5.0, 5.0], high: [6.0, 7.0, 7.0]),
+    algorithm: Ccac((
+        delta: 0.1, trajectories: 128, horizon: 15, chunk_size: 64, gamma: 0.98, eta: 10.0,
+        penalty: {penalty}, weighting: Relative,
+        actor: (hidden: [8], activation: Relu), critic: (hidden: [8], activation: Relu),
+        actor_lr: Constant(1e-3), critic_lr: Constant(1e-3),
+        stop: (max_iterations: 12),
+    )),
+    evaluation: (trajectories: 500, reward_steps: 50, reward_trajectories: 100, chunk_size: 100),
+)"#
+    )
+}
+
+const MFPD: &str = r#"(
+    name: "tiny_mfpd",
+    system: CarFollowing(()),
+    initial: UniformBox(low: [4.0, 5.0, 5.0], high: [6.0, 7.0, 7.0]),
+    algorithm: Mfpd((
+        delta: 0.1, trajectories: 128, horizon: 15, chunk_size: 64, gamma: 0.98,
+        actor: (hidden: [8], activation: Relu), value: (hidden: [8], activation: Relu),
+        exploration_std: Constant(0.3), actor_lr: Constant(1e-3), value_lr: Constant(1e-3), dual_lr: 1.0,
+        stop: (max_iterations: 12),
+    )),
+    evaluation: (trajectories: 500, reward_steps: 50, reward_trajectories: 100, chunk_size: 100),
+)"#;
+
+const SUITE: &str = r#"(
+    name: "tiny_suite",
+    runs: [
+        (experiment: "ccac.ron", seeds: [0, 1]),
+        (experiment: "fwp.ron", seeds: [0, 1]),
+        (experiment: "mfpd.ron", seeds: [0, 1]),
+    ],
+    curve_methods: ["CCAC", "MF-PD", "FWP-20"],
+    trajectory_plot: (state_index: 2, label: "gap (m)", limit: Some(2.0), start: [5.0, 6.0, 6.0], simulations: 4, steps: 30),
+)"#;
+
+#[test]
+fn a_tiny_suite_runs_reports_and_lists() {
+    let dir: PathBuf = std::env::temp_dir().join(format!("ccrl-suite-test-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(
+        dir.join("ccac.ron"),
+        model_based("tiny_ccac", "Adaptive((initial: 1000.0, rate: 1.01, max: 10000.0))"),
+    )
+    .unwrap();
+    std::fs::write(dir.join("fwp.ron"), model_based("tiny_fwp", "Fixed(20.0)")).unwrap();
+    std::fs::write(dir.join("mfpd.ron"), MFPD).unwrap();
+    std::fs::write(dir.join("suite.ron"), SUITE).unwrap();
+    let out = dir.join("out");
+
+    let list = bin().arg("suite").arg(dir.join("suite.ron")).arg("--out").arg(&out).arg("--list").output().unwrap();
+    assert!(list.status.success());
+    let lines: Vec<String> = String::from_utf8_lossy(&list.stdout).lines().map(String::from).collect();
+    assert_eq!(lines.len(), 7, "{lines:?}");
+    assert!(
+        lines[0].starts_with("ccrl-cli run ") && lines[0].contains("--seed 0") && lines[0].contains("tiny_ccac-seed0")
+    );
+    assert!(lines[6].starts_with("ccrl-cli report "));
+
+    let run = bin().arg("suite").arg(dir.join("suite.ron")).arg("--out").arg(&out).output().unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    for name in
+        ["tiny_ccac-seed0", "tiny_ccac-seed1", "tiny_fwp-seed0", "tiny_fwp-seed1", "tiny_mfpd-seed0", "tiny_mfpd-seed1"]
+    {
+        assert!(out.join(name).join("summary.json").exists(), "{name}");
+    }
+    // The seed override took effect.
+    let s1: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("tiny_ccac-seed1/summary.json")).unwrap()).unwrap();
+    assert_eq!(s1["seed"], 1);
+
+    let csv = std::fs::read_to_string(out.join("tables.csv")).unwrap();
+    let rows: Vec<Vec<String>> = csv.lines().skip(1).map(|l| l.split(',').map(String::from).collect()).collect();
+    let methods: Vec<&str> = rows.iter().map(|r| r[1].as_str()).collect();
+    assert_eq!(methods, ["CCAC", "FWP-20", "MF-PD"], "{csv}");
+    for r in &rows {
+        assert_eq!(r[2], "2", "two seeds per method");
+        let p: f64 = r[3].parse().unwrap();
+        let (lo, hi): (f64, f64) = (r[6].parse().unwrap(), r[7].parse().unwrap());
+        let pooled: f64 = r[5].parse().unwrap();
+        assert!((0.0..=1.0).contains(&p) && lo <= pooled && pooled <= hi, "{r:?}");
+        assert!(r[8].parse::<f64>().unwrap().is_finite());
+    }
+    let md = std::fs::read_to_string(out.join("tables.md")).unwrap();
+    assert!(md.contains("| 90.0% | CCAC | 2 |"), "{md}");
+    for fig in ["learning_curves", "gap_trajectories"] {
+        let png = std::fs::read(out.join(format!("{fig}.png"))).unwrap();
+        assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{fig}");
+        assert!(std::fs::read_to_string(out.join(format!("{fig}.svg"))).unwrap().contains("<svg"));
+    }
+
+    // Running the suite again keeps finished runs; report rebuilds the same table.
+    std::fs::remove_file(out.join("tables.csv")).unwrap();
+    let rep = bin().arg("report").arg(&out).output().unwrap();
+    assert!(rep.status.success(), "{}", String::from_utf8_lossy(&rep.stderr));
+    assert_eq!(std::fs::read_to_string(out.join("tables.csv")).unwrap(), csv);
+    let _ = std::fs::remove_dir_all(&dir);
+}
