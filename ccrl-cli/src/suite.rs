@@ -293,7 +293,7 @@ fn draw_curves(dir: &Path, groups: &Groups<'_>, suite: Option<&SuiteConfig>) -> 
             x_label: "iteration",
             y_label: "J_r",
             series: mine.iter().map(|d| Series { label: &d.1, x: &d.2 .0, y: &d.2 .1 }).collect(),
-            bands: mine.iter().map(|d| Band { label: &d.1, x: &d.2 .0, low: &d.2 .2, high: &d.2 .3 }).collect(),
+            bands: mine.iter().map(|d| Band { label: "", x: &d.2 .0, low: &d.2 .2, high: &d.2 .3 }).collect(),
             reference: None,
         });
         panels.push(Panel {
@@ -301,7 +301,7 @@ fn draw_curves(dir: &Path, groups: &Groups<'_>, suite: Option<&SuiteConfig>) -> 
             x_label: "iteration",
             y_label: "p_s",
             series: mine.iter().map(|d| Series { label: &d.1, x: &d.3 .0, y: &d.3 .1 }).collect(),
-            bands: mine.iter().map(|d| Band { label: &d.1, x: &d.3 .0, low: &d.3 .2, high: &d.3 .3 }).collect(),
+            bands: mine.iter().map(|d| Band { label: "", x: &d.3 .0, low: &d.3 .2, high: &d.3 .3 }).collect(),
             reference: Some((*t as f64 / 1e6, "threshold")),
         });
     }

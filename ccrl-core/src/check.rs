@@ -151,9 +151,9 @@ pub fn check_jacobians<S: System>(system: &S, points: &[Point]) -> Vec<CheckItem
     items
 }
 
-/// Compares the adjoint gradients of `J_r` and `J_c` with central
-/// differences of the fixed-noise objectives along `directions` random
-/// directions. Where a ReLU kink falls inside the step, the better of the
+/// Compares the adjoint gradients of `J_r` and `J_c` with (Richardson
+/// extrapolated) central differences of the fixed-noise objectives along
+/// `directions` random directions. Where a ReLU kink falls inside the step, the better of the
 /// two one-sided differences is used (the adjoint is the slope of the piece
 /// the parameters lie on).
 pub fn check_rollout_gradients<S: System>(
@@ -187,10 +187,15 @@ pub fn check_rollout_gradients<S: System>(
             objectives(&a)
         };
         let ((r0, c0), (rp, cp), (rm, cm)) = (shifted(0.0)?, shifted(h)?, shifted(-h)?);
-        for (k, (grad, plus, zero, minus)) in [(&reward, rp, r0, rm), (&constraint, cp, c0, cm)].into_iter().enumerate()
+        let ((rp2, cp2), (rm2, cm2)) = (shifted(h / 2.0)?, shifted(-h / 2.0)?);
+        for (k, (grad, plus, zero, minus, half_plus, half_minus)) in
+            [(&reward, rp, r0, rm, rp2, rm2), (&constraint, cp, c0, cm, cp2, cm2)].into_iter().enumerate()
         {
             let exact: f64 = grad.iter().zip(&dir).map(|(g, v)| g * v).sum();
-            let central = error((plus - minus) / (2.0 * h), exact);
+            // Richardson extrapolation of two central differences cancels
+            // their h^2 error, which unstable plants amplify over N steps.
+            let (wide, narrow) = ((plus - minus) / (2.0 * h), (half_plus - half_minus) / h);
+            let central = error((4.0 * narrow - wide) / 3.0, exact);
             let one_sided = error((plus - zero) / h, exact).min(error((zero - minus) / h, exact));
             // One-sided differences carry an O(h) error, so they stand in
             // only when the central one is clearly spoiled by a kink.
