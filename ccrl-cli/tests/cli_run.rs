@@ -1,8 +1,11 @@
 //! End-to-end: `ccrl-cli run` and `ccrl-cli eval` on a tiny experiment,
 //! checking that every output parses and agrees with the others.
 
-use std::path::{Path, PathBuf};
-use std::process::Command;
+mod common;
+
+use common::{bin, temp_dir};
+
+use std::path::Path;
 
 const TINY: &str = r#"
 // A tiny CCAC run: small enough for a test, same shape as the shipped files.
@@ -28,17 +31,6 @@ const TINY: &str = r#"
     evaluation: (trajectories: 2000, reward_steps: 100, reward_trajectories: 500, chunk_size: 250),
 )
 "#;
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_ccrl-cli"))
-}
-
-fn temp_dir(tag: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("ccrl-cli-test-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
 
 fn read_json(path: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap()

@@ -3,8 +3,12 @@
 //! results; a diverging plant stops with a clear error and keeps its last
 //! good checkpoint; corrupted checkpoints are refused.
 
-use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
+mod common;
+
+use common::{bin, temp_dir};
+
+use std::path::Path;
+use std::process::Stdio;
 use std::time::{Duration, Instant};
 
 /// Long enough to be killed mid-way, small enough for a test.
@@ -30,17 +34,6 @@ const EXPERIMENT: &str = r#"(
     evaluation: (trajectories: 2000, reward_steps: 100, reward_trajectories: 500, chunk_size: 250),
     checkpoint_every: 7,
 )"#;
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_ccrl-cli"))
-}
-
-fn temp_dir(tag: &str) -> PathBuf {
-    let dir = std::env::temp_dir().join(format!("ccrl-reliability-{tag}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
-    dir
-}
 
 /// metrics.csv without the wall-clock column, which measures time and so
 /// cannot repeat.

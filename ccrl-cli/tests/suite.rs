@@ -2,12 +2,9 @@
 //! its tables and figures, lists independent commands, and `report`
 //! rebuilds the same tables from the run folders.
 
-use std::path::PathBuf;
-use std::process::Command;
+mod common;
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_ccrl-cli"))
-}
+use common::{bin, temp_dir};
 
 fn model_based(name: &str, penalty: &str) -> String {
     format!(
@@ -53,9 +50,7 @@ const SUITE: &str = r#"(
 
 #[test]
 fn a_tiny_suite_runs_reports_and_lists() {
-    let dir: PathBuf = std::env::temp_dir().join(format!("ccrl-suite-test-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = temp_dir("suite");
     std::fs::write(
         dir.join("ccac.ron"),
         model_based("tiny_ccac", "Adaptive((initial: 1000.0, rate: 1.01, max: 10000.0))"),
