@@ -8,15 +8,30 @@
 //! - [`penalty`]: its adaptive penalty weight, the fixed weight of the FWP
 //!   baseline, and the three weightings.
 //! - [`mfpd`]: the model-free primal-dual baseline (MF-PD).
+//!
+//! Online safety controllers, behind the same [`ccrl_core::policy::Policy`]
+//! interface as a learned policy:
+//!
+//! - [`smpc`]: stochastic-tube model predictive control;
+//! - [`shield`]: a policy's action projected onto the actions a backup
+//!   controller can keep safe;
+//! - [`qp`] (Clarabel), [`tube`] and [`reward_model`]: the QPs, the
+//!   linearised noise propagation and the local reward model they share.
 
 pub mod ccac;
+pub mod controller_stats;
 pub mod error;
 pub mod executor;
 pub mod mfpd;
 pub mod network;
 pub mod observer;
 pub mod penalty;
+pub mod qp;
 pub mod record;
+pub mod reward_model;
+pub mod shield;
+pub mod smpc;
 pub mod trainer;
+pub mod tube;
 
 pub use error::{Error, Result};

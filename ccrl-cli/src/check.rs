@@ -46,6 +46,16 @@ pub fn check(path: &Path, samples: usize, directions: usize) -> Result<CheckOutc
         // A model-free experiment uses no model gradient, but its plant can be
         // checked all the same, with CCAC's smoothing constant.
         AlgorithmConfig::Mfpd(c) => (c.actor.clone(), c.value.clone(), c.trajectories, c.horizon, c.gamma, 10.0),
+        AlgorithmConfig::Shield(s) => {
+            let c = &s.policy;
+            (c.actor.clone(), c.critic.clone(), c.trajectories, c.horizon, c.gamma, c.eta)
+        }
+        // SMPC uses the Jacobians through its tube; check them with
+        // networks of the default shape.
+        AlgorithmConfig::Smpc(c) => {
+            let net = NetworkConfig { hidden: vec![64, 64], activation: Activation::Tanh };
+            (net.clone(), net, 256, c.horizon, c.gamma, 10.0)
+        }
     };
     let (n, m) = (system.state_dim(), system.action_dim());
     // Networks of the experiment's shapes but with tanh activations: the

@@ -3,6 +3,9 @@
 use anyhow::{Context, Result};
 use ccrl_algos::ccac::CcacConfig;
 use ccrl_algos::mfpd::MfpdConfig;
+use ccrl_algos::penalty::PenaltyRule;
+use ccrl_algos::shield::ShieldConfig;
+use ccrl_algos::smpc::SmpcConfig;
 use ccrl_core::initial::InitialDistribution;
 use ccrl_core::System;
 use ccrl_systems::SystemSpec;
@@ -46,6 +49,30 @@ pub enum AlgorithmConfig {
     Ccac(CcacConfig),
     /// The model-free primal-dual baseline.
     Mfpd(MfpdConfig),
+    /// Stochastic-tube model predictive control: no training, a QP per step.
+    Smpc(SmpcConfig),
+    /// Safety shielding: an unconstrained policy trained by the model-based
+    /// trainer, projected each step onto the actions a backup keeps safe.
+    Shield(ShieldExperiment),
+}
+
+/// The shielding method: how its unconstrained policy is trained and how
+/// it is shielded.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ShieldExperiment {
+    /// The model-based trainer's settings; its penalty must be `Fixed(0.0)`
+    /// (the policy ignores the constraint, the shield enforces it). Its
+    /// `delta` is the shield's risk.
+    pub policy: CcacConfig,
+    /// The projection.
+    #[serde(default)]
+    pub shield: ShieldConfig,
+    /// A constant backup action; by default the action bound that most
+    /// reduces `h` from the centre of the initial distribution (full
+    /// braking on car-following).
+    #[serde(default)]
+    pub backup: Option<Vec<f64>>,
 }
 
 impl AlgorithmConfig {
@@ -54,7 +81,14 @@ impl AlgorithmConfig {
         match self {
             AlgorithmConfig::Ccac(c) => c.penalty.method_name(),
             AlgorithmConfig::Mfpd(_) => "MF-PD".into(),
+            AlgorithmConfig::Smpc(_) => "SMPC".into(),
+            AlgorithmConfig::Shield(_) => "shielding".into(),
         }
+    }
+
+    /// Whether the method trains a network (all but SMPC).
+    pub fn trains(&self) -> bool {
+        !matches!(self, AlgorithmConfig::Smpc(_))
     }
 
     /// `delta` of the chance constraint.
@@ -62,6 +96,8 @@ impl AlgorithmConfig {
         match self {
             AlgorithmConfig::Ccac(c) => c.delta,
             AlgorithmConfig::Mfpd(c) => c.delta,
+            AlgorithmConfig::Smpc(c) => c.delta,
+            AlgorithmConfig::Shield(c) => c.policy.delta,
         }
     }
 
@@ -70,6 +106,8 @@ impl AlgorithmConfig {
         match self {
             AlgorithmConfig::Ccac(c) => c.horizon,
             AlgorithmConfig::Mfpd(c) => c.horizon,
+            AlgorithmConfig::Smpc(c) => c.horizon,
+            AlgorithmConfig::Shield(c) => c.policy.horizon,
         }
     }
 
@@ -78,22 +116,18 @@ impl AlgorithmConfig {
         match self {
             AlgorithmConfig::Ccac(c) => c.gamma,
             AlgorithmConfig::Mfpd(c) => c.gamma,
+            AlgorithmConfig::Smpc(c) => c.gamma,
+            AlgorithmConfig::Shield(c) => c.policy.gamma,
         }
     }
 
-    /// The stopping rule.
-    pub fn stop(&self) -> &ccrl_algos::executor::StopRule {
+    /// The stopping rule of training (`None` for SMPC, which does not train).
+    pub fn stop(&self) -> Option<&ccrl_algos::executor::StopRule> {
         match self {
-            AlgorithmConfig::Ccac(c) => &c.stop,
-            AlgorithmConfig::Mfpd(c) => &c.stop,
-        }
-    }
-
-    /// The actor's hidden layers.
-    pub fn actor(&self) -> &ccrl_algos::network::NetworkConfig {
-        match self {
-            AlgorithmConfig::Ccac(c) => &c.actor,
-            AlgorithmConfig::Mfpd(c) => &c.actor,
+            AlgorithmConfig::Ccac(c) => Some(&c.stop),
+            AlgorithmConfig::Mfpd(c) => Some(&c.stop),
+            AlgorithmConfig::Smpc(_) => None,
+            AlgorithmConfig::Shield(c) => Some(&c.policy.stop),
         }
     }
 }
@@ -148,6 +182,24 @@ impl ExperimentConfig {
         match &self.algorithm {
             AlgorithmConfig::Ccac(c) => c.validate("algorithm")?,
             AlgorithmConfig::Mfpd(c) => c.validate("algorithm")?,
+            AlgorithmConfig::Smpc(c) => c.validate("algorithm")?,
+            AlgorithmConfig::Shield(c) => {
+                c.policy.validate("algorithm.policy")?;
+                if c.policy.penalty != PenaltyRule::Fixed(0.0) {
+                    anyhow::bail!(
+                        "algorithm.policy.penalty: the shielded policy is trained without the constraint; use Fixed(0.0)"
+                    );
+                }
+                c.shield.validate("algorithm.shield")?;
+                if let Some(b) = &c.backup {
+                    if !system.action_bounds().contains(b) {
+                        anyhow::bail!(
+                            "algorithm.backup: {b:?} must have {} components inside the action bounds",
+                            system.action_dim()
+                        );
+                    }
+                }
+            }
         }
         let e = &self.evaluation;
         for (field, v) in [

@@ -2,9 +2,11 @@
 //! commands, and the files they write. The binary is a thin argument parser
 //! over it; tests drive it directly.
 
+pub mod bench;
 pub mod check;
 pub mod checkpoint;
 pub mod config;
+pub mod controller;
 pub mod files;
 pub mod metrics;
 pub mod plot;

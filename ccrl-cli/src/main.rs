@@ -66,6 +66,20 @@ enum Command {
         #[arg(long, default_value_t = 3)]
         directions: usize,
     },
+    /// Time one step of every method (the paper's table IV): writes
+    /// compute_time.md and compute_time.csv.
+    Bench {
+        /// An experiment file, a suite file, a run folder or a folder of run
+        /// folders. Trained methods need their run folder (results/<name>/,
+        /// or the suite's folders).
+        target: PathBuf,
+        /// Output folder [default: the run or suite folder].
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Closed-loop trajectories timed per method.
+        #[arg(long, default_value_t = 20)]
+        trajectories: usize,
+    },
     /// Re-evaluate the policy saved in a run folder and print the summary.
     Eval {
         /// A folder written by `run`.
@@ -89,6 +103,7 @@ fn main() -> ExitCode {
         Command::Suite { suite, out, list } => ccrl_cli::suite::suite(&suite, out, list),
         Command::Report { dir, suite } => ccrl_cli::suite::report(&dir, suite.as_deref()),
         Command::Eval { dir, trajectories } => run::eval(&dir, trajectories),
+        Command::Bench { target, out, trajectories } => ccrl_cli::bench::bench(&target, out, trajectories).map(|_| ()),
         Command::Check { experiment, samples, directions } => {
             match ccrl_cli::check::check(&experiment, samples, directions) {
                 Ok(outcome) if outcome.passed() => Ok(()),

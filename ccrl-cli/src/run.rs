@@ -2,6 +2,7 @@
 
 use crate::checkpoint::{self, CheckpointData, CheckpointFile, Saveable, TrainerState};
 use crate::config::{AlgorithmConfig, ExperimentConfig};
+use crate::controller::{Controller, POLICY_FILE};
 use crate::files::{write_atomic, write_json};
 use crate::metrics::MetricsCsv;
 use crate::plot::{draw_panels, Panel, Series};
@@ -14,7 +15,6 @@ use ccrl_algos::mfpd::Mfpd;
 use ccrl_algos::observer::StopReason;
 use ccrl_algos::record::IterationRecord;
 use ccrl_core::evaluation::{estimate_reward, estimate_safety, SimulationSettings};
-use ccrl_core::policy::Actor;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -23,7 +23,6 @@ use std::time::Instant;
 #[error("{0:#}")]
 pub struct InputError(pub anyhow::Error);
 
-const POLICY_FILE: &str = "policy.json";
 const EXPERIMENT_FILE: &str = "experiment.ron";
 const SUMMARY_FILE: &str = "summary.json";
 const METRICS_FILE: &str = "metrics.csv";
@@ -64,6 +63,10 @@ pub fn run_with(path: &Path, out: Option<PathBuf>, force: bool, seed: Option<u64
         let _ = std::fs::remove_file(out.join(stale));
     }
     write_atomic(&out.join(EXPERIMENT_FILE), config.to_ron()?.as_bytes())?;
+    if !config.algorithm.trains() {
+        eprintln!("evaluating {} ({}, online, no training) -> {}", config.name, config.algorithm.name(), out.display());
+        return evaluate_online(&config, &out);
+    }
     eprintln!("training {} ({}) -> {}", config.name, config.algorithm.name(), out.display());
     train(&config, &out, None)
 }
@@ -104,7 +107,7 @@ fn train(config: &ExperimentConfig, out: &Path, resume: Option<CheckpointData>) 
     let wrong_kind =
         || InputError(anyhow::anyhow!("checkpoint was written by another algorithm than the experiment's"));
     match &config.algorithm {
-        AlgorithmConfig::Ccac(c) => {
+        AlgorithmConfig::Ccac(c) | AlgorithmConfig::Shield(crate::config::ShieldExperiment { policy: c, .. }) => {
             let trainer = match state {
                 None => {
                     Ccac::new(&system, &config.initial, c.clone(), config.seed).map_err(|e| InputError(e.into()))?
@@ -128,7 +131,18 @@ fn train(config: &ExperimentConfig, out: &Path, resume: Option<CheckpointData>) 
             };
             finish(config, out, trainer, records, elapsed)
         }
+        AlgorithmConfig::Smpc(_) => Err(InputError(anyhow::anyhow!("SMPC does not train: nothing to resume")).into()),
     }
+}
+
+/// An online controller with nothing to train: evaluates it and writes the
+/// summary.
+fn evaluate_online(config: &ExperimentConfig, out: &Path) -> Result<()> {
+    let controller = Controller::build(config, None).map_err(InputError)?;
+    let summary = evaluate(config, &controller, &[], "online controller (no training)", 0.0, None)?;
+    write_json(&out.join(SUMMARY_FILE), &summary)?;
+    println!("{}", serde_json::to_string_pretty(&summary)?);
+    Ok(())
 }
 
 /// Runs `trainer` to its stopping rule with progress, metrics and
@@ -148,7 +162,8 @@ fn finish<T: Saveable>(
     }
     let mut saver = CheckpointFile::new(&out.join(CHECKPOINT_FILE), &config.name, config.seed);
     let mut progress = Progress::new(config.algorithm.delta());
-    let outcome = Executor::new(trainer, config.algorithm.stop().clone())
+    let stop = config.algorithm.stop().expect("trained methods have a stopping rule").clone();
+    let outcome = Executor::new(trainer, stop)
         .resume(records, elapsed)
         .add_observer(&mut progress)
         .add_observer(&mut csv)
@@ -165,7 +180,8 @@ fn finish<T: Saveable>(
         StopReason::MaxIterations => "max_iterations",
         StopReason::Converged => "converged",
     };
-    let summary = evaluate(config, &actor, &outcome.records, reason, outcome.wall_seconds, None)?;
+    let controller = Controller::build(config, Some(actor))?;
+    let summary = evaluate(config, &controller, &outcome.records, reason, outcome.wall_seconds, None)?;
     plot_run(config, &outcome.records, out)?;
     // The summary goes last: its presence marks a finished run.
     write_json(&out.join(SUMMARY_FILE), &summary)?;
@@ -176,23 +192,19 @@ fn finish<T: Saveable>(
 /// `ccrl-cli eval`.
 pub fn eval(dir: &Path, trajectories: Option<usize>) -> Result<()> {
     let config = ExperimentConfig::load(&dir.join(EXPERIMENT_FILE)).map_err(InputError)?;
-    let text = std::fs::read_to_string(dir.join(POLICY_FILE))
-        .with_context(|| format!("cannot read {}", dir.join(POLICY_FILE).display()))?;
-    let actor: Actor =
-        serde_json::from_str(&text).with_context(|| format!("{}: not a policy", dir.join(POLICY_FILE).display()))?;
-    let actor = actor.validate().with_context(|| format!("{}: invalid policy", dir.join(POLICY_FILE).display()))?;
+    let controller = Controller::load(dir, &config)?;
     let records = crate::metrics::read(&dir.join(METRICS_FILE)).unwrap_or_default();
     let previous: Option<Summary> =
         std::fs::read_to_string(dir.join(SUMMARY_FILE)).ok().and_then(|t| serde_json::from_str(&t).ok());
     let (reason, wall) = previous.map(|s| (s.stop_reason, s.wall_seconds)).unwrap_or(("unknown".into(), 0.0));
-    let summary = evaluate(&config, &actor, &records, &reason, wall, trajectories)?;
+    let summary = evaluate(&config, &controller, &records, &reason, wall, trajectories)?;
     println!("{}", serde_json::to_string_pretty(&summary)?);
     Ok(())
 }
 
 fn evaluate(
     config: &ExperimentConfig,
-    actor: &Actor,
+    controller: &Controller,
     records: &[IterationRecord],
     reason: &str,
     wall_seconds: f64,
@@ -206,7 +218,9 @@ fn evaluate(
         return Err(InputError(anyhow::anyhow!("--trajectories: must be at least 1")).into());
     }
     let start = Instant::now();
-    let safety = estimate_safety(&system, actor, &config.initial, horizon, trajectories, e.chunk_size, config.seed)?;
+    controller.reset_stats();
+    let safety =
+        estimate_safety(&system, controller, &config.initial, horizon, trajectories, e.chunk_size, config.seed)?;
     let reward_settings = SimulationSettings {
         trajectories: e.reward_trajectories,
         steps: e.reward_steps,
@@ -214,10 +228,19 @@ fn evaluate(
         gamma: config.algorithm.gamma(),
         seed: config.seed,
     };
-    let reward = estimate_reward(&system, actor, &config.initial, &reward_settings)?;
+    let reward = estimate_reward(&system, controller, &config.initial, &reward_settings)?;
     let delta = config.algorithm.delta();
     let failures = safety.trajectories - safety.safe;
     let mut notes = Vec::new();
+    let controller_stats = controller.stats();
+    if let Some(c) = &controller_stats {
+        if c.softened > 0 || c.failed > 0 {
+            notes.push(format!(
+                "{} of {} controller steps relaxed a tightened constraint (no action met them all), {} solver failures",
+                c.softened, c.steps, c.failed
+            ));
+        }
+    }
     if (failures as f64) < 100.0 {
         notes.push(format!(
             "only {failures} unsafe trajectories in {}: the interval is wide relative to delta = {delta}; evaluate with more trajectories (--trajectories) for a sharper estimate",
@@ -242,9 +265,10 @@ fn evaluate(
         discounted_reward_std_error: reward.std_error,
         reward_steps: reward.steps,
         reward_trajectories: reward.trajectories,
-        final_training_safe_probability: records.last().map_or(f64::NAN, |r| r.safe_probability),
+        final_training_safe_probability: records.last().map(|r| r.safe_probability),
         seed: config.seed,
         notes,
+        controller_stats,
     })
 }
 

@@ -4,12 +4,13 @@
 //! state trajectories (its Fig. 5).
 
 use crate::config::ExperimentConfig;
+use crate::controller::Controller;
 use crate::metrics;
 use crate::plot::{draw_panels, Band, Panel, Series};
 use crate::run::{self, InputError};
 use crate::summary::Summary;
 use anyhow::{Context, Result};
-use ccrl_core::policy::Actor;
+use ccrl_core::policy::Policy;
 use ccrl_core::rng::{stream, Purpose};
 use ccrl_core::stats::{wilson_interval, Z_95};
 use ccrl_core::System;
@@ -134,17 +135,17 @@ struct RunResult {
     summary: Summary,
     records: Vec<ccrl_algos::record::IterationRecord>,
     config: ExperimentConfig,
-    actor: Actor,
+    controller: Controller,
 }
 
 fn load_run(dir: &Path) -> Result<RunResult> {
     let summary: Summary = serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json"))?)
         .with_context(|| format!("{}: bad summary.json", dir.display()))?;
-    let records = metrics::read(&dir.join("metrics.csv"))?;
     let config = ExperimentConfig::load(&dir.join("experiment.ron"))?;
-    let actor: Actor = serde_json::from_str(&std::fs::read_to_string(dir.join("policy.json"))?)
-        .with_context(|| format!("{}: bad policy.json", dir.display()))?;
-    Ok(RunResult { summary, records, config, actor: actor.validate()? })
+    // Online controllers (SMPC) train nothing and have no learning curve.
+    let records = if config.algorithm.trains() { metrics::read(&dir.join("metrics.csv"))? } else { Vec::new() };
+    let controller = Controller::load(dir, &config)?;
+    Ok(RunResult { summary, records, config, controller })
 }
 
 /// Iterations until the reward objective first covers 95% of its rise from
@@ -217,14 +218,15 @@ pub fn report(dir: &Path, suite_file: Option<&Path>) -> Result<()> {
         let it = if its.is_empty() { f64::NAN } else { mean_std(&its).0 };
         writeln!(
             md,
-            "| {:.1}% | {method} | {} | {:.2}% ± {:.2} | {:.3}% ({:.3}, {:.3}) | {rm:.2} ± {rsd:.2} | {it:.0} |",
+            "| {:.1}% | {method} | {} | {:.2}% ± {:.2} | {:.3}% ({:.3}, {:.3}) | {rm:.2} ± {rsd:.2} | {} |",
             threshold * 100.0,
             rs.len(),
             pm * 100.0,
             psd * 100.0,
             pooled * 100.0,
             ci.low * 100.0,
-            ci.high * 100.0
+            ci.high * 100.0,
+            if it.is_nan() { "—".to_string() } else { format!("{it:.0}") }
         )?;
         writeln!(csv, "{threshold},{method},{},{pm},{psd},{pooled},{},{},{rm},{rsd},{it}", rs.len(), ci.low, ci.high)?;
     }
@@ -269,7 +271,8 @@ fn draw_curves(dir: &Path, groups: &Groups<'_>, suite: Option<&SuiteConfig>) -> 
     let wanted = |m: &str| suite.is_none_or(|s| s.curve_methods.is_empty() || s.curve_methods.iter().any(|c| c == m));
     let mut data = Vec::new();
     for t in thresholds(groups) {
-        for ((th, method), rs) in groups.iter().filter(|(k, _)| k.0 == t && wanted(&k.1)) {
+        let trained = |rs: &Vec<&RunResult>| rs.iter().all(|r| !r.records.is_empty());
+        for ((th, method), rs) in groups.iter().filter(|(k, rs)| k.0 == t && wanted(&k.1) && trained(rs)) {
             let reward = band(rs, |r| r.reward_objective);
             let safe = band(rs, |r| r.safe_probability);
             data.push((*th, method.clone(), reward, safe));
@@ -324,14 +327,15 @@ fn draw_trajectories(dir: &Path, groups: &Groups<'_>, plot: &TrajectoryPlot) -> 
         }
         let (n, m, q) = (system.state_dim(), system.action_dim(), system.noise_dim());
         let mut mean = vec![0.0; plot.steps + 1];
-        let mut scratch = r.actor.net.new_one_scratch();
+        let mut scratch = r.controller.scratch(1);
         let (mut a, mut xi, mut next) = (vec![0.0; m], vec![0.0; q], vec![0.0; n]);
         for sim in 0..plot.simulations {
+            r.controller.start_episodes(&mut scratch, 1);
             let mut rng = stream(r.summary.seed, Purpose::Other, 5, sim as u64);
             let mut s = plot.start.clone();
             mean[0] += s[plot.state_index];
             for slot in &mut mean[1..] {
-                r.actor.act_one(&s, &mut a, &mut scratch);
+                r.controller.act_one(&s, &mut a, &mut scratch);
                 system.sample_noise(&mut rng, &mut xi);
                 system.step(&s[..], &a[..], &xi[..], &mut next[..]);
                 s.copy_from_slice(&next);

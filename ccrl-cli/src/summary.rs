@@ -40,9 +40,14 @@ pub struct Summary {
     /// Trajectories of the reward rollouts.
     pub reward_trajectories: u64,
     /// Safe probability estimated by the last training iteration.
-    pub final_training_safe_probability: f64,
+    #[serde(default)]
+    pub final_training_safe_probability: Option<f64>,
     /// Seed of the run.
     pub seed: u64,
     /// Caveats a reader should know (few failures in the sample, ...).
     pub notes: Vec<String>,
+    /// Steps, relaxed steps and solver failures of an online controller
+    /// over the whole evaluation (SMPC and shielding only).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub controller_stats: Option<ccrl_algos::controller_stats::ControllerStats>,
 }

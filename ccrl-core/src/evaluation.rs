@@ -107,6 +107,7 @@ pub fn simulate<S: System, P: Policy>(
                         states[i + j * rows] = s[j];
                     }
                 }
+                policy.start_episodes(scratch, rows);
                 let mut discount = 1.0;
                 for _ in 0..settings.steps {
                     let x = MatRef::from_column_major_slice(&states[..rows * n], rows, n);

@@ -25,6 +25,18 @@ pub trait Policy: Send + Sync {
     /// Actions for a batch: `states` is `rows x state_dim`, `actions` is
     /// `rows x action_dim` column-major.
     fn act_batch(&self, states: MatRef<'_, f64>, actions: &mut [f64], scratch: &mut Self::Scratch);
+
+    /// Called before the first step of a new batch of `rows` episodes, so
+    /// that controllers with memory (warm starts) forget the last batch.
+    fn start_episodes(&self, _scratch: &mut Self::Scratch, _rows: usize) {}
+
+    /// The action for one state `s` into `a`, as episode 0 of the scratch's
+    /// batch. The default goes through [`Policy::act_batch`] with one row;
+    /// policies with a faster single-state path override it.
+    fn act_one(&self, s: &[f64], a: &mut [f64], scratch: &mut Self::Scratch) {
+        let x = MatRef::from_column_major_slice(s, 1, s.len());
+        self.act_batch(x, a, scratch);
+    }
 }
 
 /// A deterministic policy network: an [`Mlp`] whose outputs are squashed
@@ -43,6 +55,7 @@ pub struct Actor {
 #[derive(Debug, Clone)]
 pub struct ActorScratch {
     tape: MlpTape,
+    one: MlpOneScratch,
 }
 
 impl Actor {
@@ -99,7 +112,11 @@ impl Policy for Actor {
     }
 
     fn scratch(&self, capacity: usize) -> ActorScratch {
-        ActorScratch { tape: self.net.new_tape(capacity) }
+        ActorScratch { tape: self.net.new_tape(capacity), one: self.net.new_one_scratch() }
+    }
+
+    fn act_one(&self, s: &[f64], a: &mut [f64], scratch: &mut ActorScratch) {
+        Actor::act_one(self, s, a, &mut scratch.one);
     }
 
     fn act_batch(&self, states: MatRef<'_, f64>, actions: &mut [f64], scratch: &mut ActorScratch) {

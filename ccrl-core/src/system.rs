@@ -60,4 +60,13 @@ pub trait System: Send + Sync {
     fn constraint<D: Real>(&self, s: &[D]) -> D;
     /// Draws one noise sample `xi ~ p(xi)` into `xi` (length [`System::noise_dim`]).
     fn sample_noise<R: Rng + ?Sized>(&self, rng: &mut R, xi: &mut [f64]);
+
+    /// Covariance of `xi` (`q x q`, row-major), if known in closed form.
+    ///
+    /// Online controllers propagate it through the linearised dynamics to
+    /// tighten the constraint. Without it they estimate it once from
+    /// [`System::sample_noise`] draws. Noise is assumed zero-mean.
+    fn noise_covariance(&self) -> Option<Vec<f64>> {
+        None
+    }
 }

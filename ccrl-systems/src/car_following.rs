@@ -121,6 +121,10 @@ impl System for CarFollowing {
     fn sample_noise<R: Rng + ?Sized>(&self, rng: &mut R, xi: &mut [f64]) {
         xi[0] = self.noise.sample(rng);
     }
+
+    fn noise_covariance(&self) -> Option<Vec<f64>> {
+        Some(vec![self.noise.variance()])
+    }
 }
 
 #[cfg(test)]

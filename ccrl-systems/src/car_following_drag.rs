@@ -124,4 +124,10 @@ impl System for CarFollowingDrag {
             *x = self.noise.sample(rng);
         }
     }
+
+    fn noise_covariance(&self) -> Option<Vec<f64>> {
+        let q = self.noise_dim();
+        let v = self.noise.variance();
+        Some((0..q * q).map(|k| if k % (q + 1) == 0 { v } else { 0.0 }).collect())
+    }
 }

@@ -244,4 +244,10 @@ impl System for LinearGaussian {
             };
         }
     }
+
+    fn noise_covariance(&self) -> Option<Vec<f64>> {
+        let v = self.noise.as_ref().map_or(1.0, TruncatedNormal::variance);
+        let q = self.q;
+        Some((0..q * q).map(|k| if k % (q + 1) == 0 { v } else { 0.0 }).collect())
+    }
 }

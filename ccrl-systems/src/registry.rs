@@ -97,4 +97,7 @@ impl System for AnySystem {
     fn sample_noise<R: Rng + ?Sized>(&self, rng: &mut R, xi: &mut [f64]) {
         forward!(self, s => s.sample_noise(rng, xi))
     }
+    fn noise_covariance(&self) -> Option<Vec<f64>> {
+        forward!(self, s => s.noise_covariance())
+    }
 }

@@ -1,0 +1,209 @@
+//! `ccrl-cli bench`: the one-step computation time of every method (the
+//! CCAC paper's table IV), measured on states from closed-loop trajectories.
+//!
+//! Each controller drives its own noisy trajectories from the initial
+//! distribution and every call is timed, so warm starts are as they are in
+//! use. One untimed trajectory first builds the solvers. Medians and 99th
+//! percentiles are reported: shared machines are noisy, and means hide it.
+
+use crate::config::{AlgorithmConfig, ExperimentConfig};
+use crate::controller::Controller;
+use crate::run::InputError;
+use crate::suite::SuiteConfig;
+use anyhow::{Context, Result};
+use ccrl_core::policy::Policy;
+use ccrl_core::rng::{stream, Purpose};
+use ccrl_core::System;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// Timings of one controller.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Timing {
+    /// Method name, as in the tables.
+    pub method: String,
+    /// Threshold `1 - delta`.
+    pub threshold: f64,
+    /// Calls timed.
+    pub calls: usize,
+    /// Median, µs.
+    pub median_us: f64,
+    /// 99th percentile, µs.
+    pub p99_us: f64,
+    /// Mean, µs.
+    pub mean_us: f64,
+}
+
+/// Times `controller` on `trajectories` closed-loop trajectories of the
+/// experiment's horizon.
+pub fn time_controller(config: &ExperimentConfig, controller: &Controller, trajectories: usize) -> Result<Vec<f64>> {
+    let system = config.system.build()?;
+    let (n, m, q) = (system.state_dim(), system.action_dim(), system.noise_dim());
+    let steps = config.algorithm.horizon();
+    let mut scratch = controller.scratch(1);
+    let (mut s, mut a, mut xi, mut next) = (vec![0.0; n], vec![0.0; m], vec![0.0; q], vec![0.0; n]);
+    let mut times = Vec::with_capacity(trajectories * steps);
+    for k in 0..=trajectories {
+        let mut rng = stream(config.seed, Purpose::Other, 7, k as u64);
+        config.initial.sample(&mut rng, &mut s);
+        controller.start_episodes(&mut scratch, 1);
+        for _ in 0..steps {
+            let start = Instant::now();
+            controller.act_one(&s, &mut a, &mut scratch);
+            let dt = start.elapsed().as_secs_f64() * 1e6;
+            // Trajectory 0 only warms up (solver construction, caches).
+            if k > 0 {
+                times.push(dt);
+            }
+            system.sample_noise(&mut rng, &mut xi);
+            system.step(&s[..], &a[..], &xi[..], &mut next[..]);
+            s.copy_from_slice(&next);
+        }
+    }
+    Ok(times)
+}
+
+fn summarise(method: String, threshold: f64, mut times: Vec<f64>) -> Timing {
+    times.sort_by(f64::total_cmp);
+    let pick = |p: f64| times[((times.len() - 1) as f64 * p).round() as usize];
+    let mean = times.iter().sum::<f64>() / times.len() as f64;
+    Timing { method, threshold, calls: times.len(), median_us: pick(0.5), p99_us: pick(0.99), mean_us: mean }
+}
+
+/// One controller to time, with the experiment it belongs to.
+struct Target {
+    config: ExperimentConfig,
+    controller: Controller,
+    label: String,
+}
+
+/// Targets from an experiment file, a suite file, a run folder or a folder
+/// of run folders, and the folder the tables go to by default.
+fn targets(path: &Path) -> Result<(Vec<Target>, PathBuf)> {
+    let mut out = Vec::new();
+    if path.is_dir() {
+        let mut dirs: Vec<PathBuf> = if path.join("summary.json").exists() {
+            vec![path.to_path_buf()]
+        } else {
+            let mut d: Vec<PathBuf> = std::fs::read_dir(path)
+                .with_context(|| format!("cannot read {}", path.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|p| p.join("summary.json").exists())
+                .collect();
+            d.sort();
+            d
+        };
+        dirs.dedup();
+        let mut seen = Vec::new();
+        for dir in dirs {
+            let config = ExperimentConfig::load(&dir.join("experiment.ron"))?;
+            // One run per experiment: seeds do not change the cost of a step.
+            if seen.contains(&config.name) {
+                continue;
+            }
+            seen.push(config.name.clone());
+            let controller = Controller::load(&dir, &config)?;
+            out.push(Target { label: config.algorithm.name(), config, controller });
+        }
+        return Ok((out, path.to_path_buf()));
+    }
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    if text.contains("runs:") {
+        let suite = SuiteConfig::load(path)?;
+        let folder = Path::new("results").join(&suite.name);
+        let base = path.parent().unwrap_or(Path::new("."));
+        for run in &suite.runs {
+            let config = ExperimentConfig::load(&base.join(&run.experiment))?;
+            let seed = run.seeds.first().copied().unwrap_or(config.seed);
+            let dir = folder.join(format!("{}-seed{seed}", config.name));
+            match locate(&config, &dir)? {
+                Some(c) => out.push(Target { label: config.algorithm.name(), config, controller: c }),
+                None => eprintln!("skipping {}: no trained policy in {} yet", config.name, dir.display()),
+            }
+        }
+        return Ok((out, folder));
+    }
+    let config = ExperimentConfig::load(path).map_err(InputError)?;
+    let dir = Path::new("results").join(&config.name);
+    let controller = locate(&config, &dir)?.ok_or_else(|| {
+        InputError(anyhow::anyhow!(
+            "{}: no trained policy in {}; train it first with `ccrl-cli run {}`",
+            config.name,
+            dir.display(),
+            path.display()
+        ))
+    })?;
+    Ok((vec![Target { label: config.algorithm.name(), config, controller }], dir))
+}
+
+/// The controller of `config`, from the run folder `dir` if it trains.
+fn locate(config: &ExperimentConfig, dir: &Path) -> Result<Option<Controller>> {
+    if !config.algorithm.trains() {
+        return Ok(Some(Controller::build(config, None)?));
+    }
+    if dir.join("policy.json").exists() {
+        return Ok(Some(Controller::load(dir, config)?));
+    }
+    Ok(None)
+}
+
+/// `ccrl-cli bench TARGET [--out DIR] [--trajectories K]`.
+pub fn bench(path: &Path, out: Option<PathBuf>, trajectories: usize) -> Result<Vec<Timing>> {
+    if trajectories == 0 {
+        return Err(InputError(anyhow::anyhow!("--trajectories: must be at least 1")).into());
+    }
+    let (mut targets, default_out) = targets(path).map_err(InputError)?;
+    if targets.is_empty() {
+        return Err(InputError(anyhow::anyhow!("{}: nothing to time", path.display())).into());
+    }
+    // SMPC is also timed at the short horizon the speed goals name.
+    let mut extra = Vec::new();
+    for t in &targets {
+        if let AlgorithmConfig::Smpc(c) = &t.config.algorithm {
+            if c.prediction_horizon != 20 {
+                let mut config = t.config.clone();
+                if let AlgorithmConfig::Smpc(c) = &mut config.algorithm {
+                    c.prediction_horizon = 20;
+                }
+                let controller = Controller::build(&config, None)?;
+                extra.push(Target { label: "SMPC (H = 20)".into(), config, controller });
+            }
+        }
+    }
+    targets.extend(extra);
+    let mut timings = Vec::new();
+    for t in &targets {
+        eprintln!("timing {} ({})", t.label, t.config.name);
+        let times = time_controller(&t.config, &t.controller, trajectories)?;
+        let label = match &t.config.algorithm {
+            AlgorithmConfig::Smpc(c) if t.label == "SMPC" => format!("SMPC (H = {})", c.prediction_horizon),
+            _ => t.label.clone(),
+        };
+        timings.push(summarise(label, 1.0 - t.config.algorithm.delta(), times));
+    }
+    let out = out.unwrap_or(default_out);
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    let mut md = format!(
+        "# One-step computation time\n\nWall-clock time of one call (state in, action out) on one thread, over {trajectories} closed-loop trajectories per method; medians and 99th percentiles in microseconds. The CCAC paper (Ipopt) reports 51 µs for the learned policies, 4936 µs for shielding and 8168 µs for SMPC.\n\n| method | threshold | calls | median (µs) | p99 (µs) | mean (µs) |\n|---|---|---|---|---|---|\n"
+    );
+    let mut csv = String::from("method,threshold,calls,median_us,p99_us,mean_us\n");
+    for t in &timings {
+        writeln!(
+            md,
+            "| {} | {:.1}% | {} | {:.2} | {:.2} | {:.2} |",
+            t.method,
+            t.threshold * 100.0,
+            t.calls,
+            t.median_us,
+            t.p99_us,
+            t.mean_us
+        )?;
+        writeln!(csv, "{},{},{},{},{},{}", t.method, t.threshold, t.calls, t.median_us, t.p99_us, t.mean_us)?;
+    }
+    crate::files::write_atomic(&out.join("compute_time.md"), md.as_bytes())?;
+    crate::files::write_atomic(&out.join("compute_time.csv"), csv.as_bytes())?;
+    print!("{md}");
+    eprintln!("wrote compute_time.md and compute_time.csv to {}", out.display());
+    Ok(timings)
+}

@@ -1,0 +1,255 @@
+//! SMPC and shielding: the tube's spread against the exact propagated
+//! variance of a linear plant, the closed-loop constraint in a Monte Carlo
+//! check, infeasible starts, and action bounds under arbitrary inputs.
+
+use ccrl_algos::qp::QpSettings;
+use ccrl_algos::shield::{ConstantBackup, Shield, ShieldConfig};
+use ccrl_algos::smpc::{Smpc, SmpcConfig};
+use ccrl_algos::tube::Tube;
+use ccrl_core::noise::normal_quantile;
+use ccrl_core::policy::Policy;
+use ccrl_core::rng::{stream, Purpose};
+use ccrl_core::stats::{wilson_interval, Z_95};
+use ccrl_core::System;
+use ccrl_systems::linear::{HalfPlane, LinearGaussian, LinearGaussianParams, LinearReward};
+use ccrl_systems::CarFollowing;
+use faer::MatRef;
+use proptest::prelude::*;
+
+/// A 2-state plant with coupled, two-dimensional untruncated noise.
+fn coupled_plant() -> LinearGaussian {
+    LinearGaussian::new(&LinearGaussianParams {
+        a: vec![vec![0.9, 0.2], vec![-0.1, 1.0]],
+        b: vec![vec![0.0], vec![0.1]],
+        d: vec![vec![0.3, 0.0], vec![0.1, 0.2]],
+        noise_truncation: None,
+        reward: LinearReward { state: vec![1.0, 0.0], ..Default::default() },
+        constraint: HalfPlane { c: vec![1.0, 0.5], d: 3.0 },
+        action_low: vec![-1.0],
+        action_high: vec![1.0],
+    })
+    .unwrap()
+}
+
+/// `σ_i` of the tube equals `sqrt(c Σ_i cᵀ)` with `Σ_i = Σ_{j<i} A^j D Dᵀ A^jᵀ`,
+/// computed here independently by powers of `A`.
+#[test]
+fn tube_spread_is_the_exact_propagated_variance_of_a_linear_plant() {
+    let plant = coupled_plant();
+    let steps = 30;
+    let mut tube = Tube::new(&plant, steps, vec![1.0, 0.0, 0.0, 1.0]);
+    tube.propagate(&plant, &[0.5, -0.2], |i, _x, u, _k| u[0] = 0.3 * (i as f64).sin());
+    let a = [[0.9, 0.2], [-0.1, 1.0]];
+    let d = [[0.3, 0.0], [0.1, 0.2]];
+    let c = [1.0, 0.5];
+    // power = A^j D, accumulated as Σ_i = Σ_{j < i} (A^j D)(A^j D)ᵀ.
+    let mut power = d;
+    let mut cov = [[0.0; 2]; 2];
+    for i in 0..steps {
+        for r in 0..2 {
+            for s in 0..2 {
+                cov[r][s] += (0..2).map(|k| power[r][k] * power[s][k]).sum::<f64>();
+            }
+        }
+        let var: f64 = (0..2).map(|r| (0..2).map(|s| c[r] * cov[r][s] * c[s]).sum::<f64>()).sum();
+        let sigma = tube.sigma[i];
+        assert!((sigma - var.sqrt()).abs() < 1e-12 * var.sqrt().max(1.0), "step {i}: {sigma} vs {}", var.sqrt());
+        let mut next = [[0.0; 2]; 2];
+        for r in 0..2 {
+            for s in 0..2 {
+                next[r][s] = (0..2).map(|k| a[r][k] * power[k][s]).sum();
+            }
+        }
+        power = next;
+    }
+}
+
+/// The spread also matches Monte Carlo: the sample standard deviation of
+/// `h` over noisy open-loop rollouts of the same plan (5% tolerance; with
+/// 20000 samples the standard error of a standard deviation is 0.5%).
+#[test]
+fn tube_spread_matches_monte_carlo() {
+    let plant = coupled_plant();
+    let steps = 12;
+    let plan: Vec<f64> = (0..steps).map(|i| 0.5 * (i as f64 * 0.7).cos()).collect();
+    let mut tube = Tube::new(&plant, steps, plant.noise_covariance().unwrap());
+    tube.propagate(&plant, &[0.5, -0.2], |i, _x, u, _k| u[0] = plan[i]);
+    let samples = 20_000;
+    let mut rng = stream(4, Purpose::Other, 0, 0);
+    let (mut sum, mut sq) = (vec![0.0; steps], vec![0.0; steps]);
+    let (mut xi, mut next) = ([0.0; 2], [0.0; 2]);
+    for _ in 0..samples {
+        let mut s = [0.5, -0.2];
+        for i in 0..steps {
+            plant.sample_noise(&mut rng, &mut xi);
+            plant.step(&s[..], &[plan[i]][..], &xi[..], &mut next[..]);
+            s = next;
+            let h = plant.constraint(&s[..]);
+            sum[i] += h;
+            sq[i] += h * h;
+        }
+    }
+    for i in 0..steps {
+        let mean = sum[i] / samples as f64;
+        let sd = (sq[i] / samples as f64 - mean * mean).sqrt();
+        assert!((sd / tube.sigma[i] - 1.0).abs() < 0.05, "step {i}: MC {sd} vs tube {}", tube.sigma[i]);
+        assert!((mean - tube.h[i]).abs() < 5.0 * sd / (samples as f64).sqrt() + 1e-12, "step {i}: mean");
+    }
+}
+
+#[test]
+fn tightening_is_the_boole_quantile() {
+    let config = SmpcConfig::new(0.1, 80, 0.98);
+    let smpc = Smpc::new(CarFollowing::paper(), config).unwrap();
+    assert!((smpc.tightening() - normal_quantile(1.0 - 0.1 / 80.0)).abs() < 1e-12);
+    assert!((smpc.tightening() - 3.023_341).abs() < 1e-4);
+}
+
+fn smpc_h20(delta: f64) -> Smpc<CarFollowing> {
+    let mut config = SmpcConfig::new(delta, 80, 0.98);
+    config.prediction_horizon = 20;
+    Smpc::new(CarFollowing::paper(), config).unwrap()
+}
+
+/// Closed loop on car-following from the paper's start box: the per-step
+/// violation rate is not significantly above `delta / H` (the Boole share
+/// of one predicted step) and the joint safe rate not significantly below
+/// `1 - delta`. An untightened controller rides the 2 m line and fails
+/// both by far.
+#[test]
+fn closed_loop_smpc_keeps_the_constraint_at_its_level() {
+    let delta = 0.1;
+    let smpc = smpc_h20(delta);
+    let (trajectories, steps) = (150u64, 80u64);
+    let mut scratch = smpc.new_scratch(1);
+    let (mut violations, mut unsafe_runs) = (0u64, 0u64);
+    let (mut a, mut xi, mut next) = ([0.0], [0.0], [0.0; 3]);
+    for k in 0..trajectories {
+        let mut rng = stream(11, Purpose::Other, 0, k);
+        let mut s =
+            [4.0 + 2.0 * (k % 7) as f64 / 6.0, 5.0 + 2.0 * (k % 5) as f64 / 4.0, 5.0 + 2.0 * (k % 3) as f64 / 2.0];
+        smpc.start(&mut scratch, 1);
+        let mut safe = true;
+        for _ in 0..steps {
+            smpc.act(&s, &mut a, &mut scratch, 0);
+            assert!(smpc.system().action_bounds().contains(&a), "action {a:?} outside the bounds");
+            smpc.system().sample_noise(&mut rng, &mut xi);
+            smpc.system().step(&s[..], &a[..], &xi[..], &mut next[..]);
+            s = next;
+            if smpc.system().constraint(&s[..]) >= 0.0 {
+                violations += 1;
+                safe = false;
+            }
+        }
+        unsafe_runs += u64::from(!safe);
+    }
+    eprintln!(
+        "{violations} violating steps of {}, {unsafe_runs} unsafe runs of {trajectories}, {:?}",
+        trajectories * steps,
+        smpc.stats()
+    );
+    let per_step = wilson_interval(violations, trajectories * steps, Z_95);
+    assert!(per_step.low <= delta / 20.0, "per-step violation rate {violations}/{}", trajectories * steps);
+    let joint = wilson_interval(trajectories - unsafe_runs, trajectories, Z_95);
+    assert!(joint.high >= 1.0 - delta, "joint safe rate {}/{trajectories}", trajectories - unsafe_runs);
+    assert_eq!(smpc.stats().failed, 0, "{:?}", smpc.stats());
+}
+
+/// From a gap already below the limit and closing fast, no action keeps
+/// the tightened constraints: SMPC relaxes them (counted), brakes, and
+/// never panics or fails.
+#[test]
+fn smpc_handles_an_infeasible_start() {
+    let smpc = smpc_h20(0.1);
+    let mut scratch = smpc.new_scratch(1);
+    let mut a = [0.0];
+    let report = smpc.act(&[9.0, 5.0, 1.5], &mut a, &mut scratch, 0);
+    assert!(report.softened && !report.failed, "{report:?}");
+    assert!((a[0] + 4.0).abs() < 1e-3, "should brake fully, got {a:?}");
+    assert_eq!(smpc.stats().softened, 1);
+}
+
+/// A policy that always proposes the same (possibly out-of-bounds) action.
+struct Constant(f64);
+
+impl Policy for Constant {
+    type Scratch = ();
+    fn state_dim(&self) -> usize {
+        3
+    }
+    fn action_dim(&self) -> usize {
+        1
+    }
+    fn scratch(&self, _capacity: usize) {}
+    fn act_batch(&self, states: MatRef<'_, f64>, actions: &mut [f64], _: &mut ()) {
+        actions[..states.nrows()].fill(self.0);
+    }
+}
+
+fn shield(proposal: f64) -> Shield<CarFollowing, Constant> {
+    let plant = CarFollowing::paper();
+    let backup = ConstantBackup::most_reducing_bound(&plant, &[5.0, 6.0, 6.0], 20);
+    assert_eq!(backup.action, vec![-4.0], "full braking reduces the gap constraint most");
+    Shield::new(plant, Constant(proposal), backup, 0.1, ShieldConfig::default()).unwrap()
+}
+
+#[test]
+fn shield_keeps_safe_proposals_and_corrects_unsafe_ones() {
+    let mut a = [0.0];
+    // Far behind: full throttle is safe and passes unchanged.
+    let far = shield(3.0);
+    let mut scratch = far.new_scratch(1);
+    far.act_one(&[5.0, 6.0, 30.0], &mut a, &mut scratch);
+    assert_eq!(a, [3.0]);
+    // Close and faster than the front car: full throttle is corrected.
+    far.act_one(&[9.0, 6.0, 4.0], &mut a, &mut scratch);
+    assert!(a[0] < 0.0, "{a:?}");
+    let stats = far.stats();
+    assert_eq!((stats.steps, stats.corrected), (2, 1));
+    // Already below the limit: relaxed, braking, no panic.
+    far.act_one(&[9.0, 5.0, 1.5], &mut a, &mut scratch);
+    assert!((a[0] + 4.0).abs() < 1e-3, "{a:?}");
+    assert!(far.stats().softened >= 1);
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(200))]
+
+    /// Whatever the state and the proposal (even outside the bounds, or
+    /// extreme), the shield's action lies inside the bounds.
+    #[test]
+    fn shield_actions_stay_in_bounds(
+        ve in -50.0f64..80.0, vf in -50.0f64..80.0, gap in -100.0f64..300.0, proposal in -1e6f64..1e6,
+    ) {
+        let sh = shield(proposal);
+        let mut scratch = sh.new_scratch(1);
+        let mut a = [f64::NAN];
+        sh.act_one(&[ve, vf, gap], &mut a, &mut scratch);
+        prop_assert!(sh.system().action_bounds().contains(&a), "{:?} from ({}, {}, {}) proposal {}", a, ve, vf, gap, proposal);
+    }
+}
+
+/// The default tolerances give actions close to a tight-tolerance solve
+/// along a closed-loop trajectory.
+#[test]
+fn smpc_actions_match_a_tight_solve() {
+    let loose = smpc_h20(0.1);
+    let mut config = loose.config().clone();
+    config.solver = QpSettings::tight();
+    let tight = Smpc::new(CarFollowing::paper(), config).unwrap();
+    let (mut sl, mut st) = (loose.new_scratch(1), tight.new_scratch(1));
+    let (mut a, mut b, mut xi, mut next) = ([0.0], [0.0], [0.0], [0.0; 3]);
+    let mut s = [5.0, 6.0, 6.0];
+    let mut rng = stream(3, Purpose::Other, 0, 0);
+    let mut worst: f64 = 0.0;
+    for _ in 0..80 {
+        loose.act(&s, &mut a, &mut sl, 0);
+        tight.act(&s, &mut b, &mut st, 0);
+        worst = worst.max((a[0] - b[0]).abs());
+        loose.system().sample_noise(&mut rng, &mut xi);
+        loose.system().step(&s[..], &b[..], &xi[..], &mut next[..]);
+        s = next;
+    }
+    eprintln!("largest action difference to the tight solve: {worst:.2e} m/s²");
+    assert!(worst < 0.05, "largest action difference {worst} m/s²");
+}
