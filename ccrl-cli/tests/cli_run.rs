@@ -168,6 +168,75 @@ fn bad_input_exits_with_code_2_and_names_the_problem() {
     let _ = std::fs::remove_dir_all(&dir);
 }
 
+const TINY_SMPC: &str = r#"(
+    name: "tiny_smpc",
+    system: CarFollowing(()),
+    initial: UniformBox(low: [4.0, 5.0, 5.0], high: [6.0, 7.0, 7.0]),
+    algorithm: Smpc((delta: 0.1, horizon: 20, gamma: 0.98, prediction_horizon: 10)),
+    evaluation: (trajectories: 60, reward_steps: 20, reward_trajectories: 10, chunk_size: 20),
+)"#;
+
+#[test]
+fn smpc_runs_without_training_and_rejects_bad_settings() {
+    let dir = temp_dir("smpc");
+    let exp = dir.join("smpc.ron");
+    std::fs::write(&exp, TINY_SMPC).unwrap();
+    let out = dir.join("run");
+    let run = bin().arg("run").arg(&exp).arg("--out").arg(&out).output().unwrap();
+    assert!(run.status.success(), "{}", String::from_utf8_lossy(&run.stderr));
+    let s = read_json(&out.join("summary.json"));
+    assert_eq!(s["algorithm"], "SMPC");
+    assert_eq!(s["iterations"], 0);
+    assert_eq!(s["eval_trajectories"], 60);
+    assert_eq!(s["controller_stats"]["steps"], 60 * 20 + 10 * 20);
+    assert!(!out.join("policy.json").exists() && !out.join("checkpoint.json").exists());
+    // eval rebuilds the controller from experiment.ron alone and agrees.
+    let eval = bin().arg("eval").arg(&out).output().unwrap();
+    assert!(eval.status.success(), "{}", String::from_utf8_lossy(&eval.stderr));
+    let again: serde_json::Value = serde_json::from_slice(&eval.stdout).unwrap();
+    assert_eq!(again["safe_probability"], s["safe_probability"]);
+    assert_eq!(again["discounted_reward"], s["discounted_reward"]);
+
+    let cases = [
+        (TINY_SMPC.replace("prediction_horizon: 10", "prediction_horizon: 0"), "algorithm.prediction_horizon"),
+        (TINY_SMPC.replace("delta: 0.1", "delta: 0.0"), "algorithm.delta"),
+        (TINY_SMPC.replace("prediction_horizon: 10", "prediction_horizon: 10, smoothness: -1.0"), "smoothness"),
+        (TINY_SMPC.replace("prediction_horizon: 10", "prediction_horizon: 10, solver: (tol_feas: 2.0)"), "tol_feas"),
+        (TINY_SMPC.replace("prediction_horizon: 10", "prediction_horizon: 10, horizont: 3"), "horizont"),
+    ];
+    for (i, (text, needle)) in cases.iter().enumerate() {
+        std::fs::write(&exp, text).unwrap();
+        let out = bin().arg("run").arg(&exp).arg("--out").arg(dir.join(format!("bad{i}"))).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "case {i}: {err}");
+        assert!(err.contains(needle) && !err.contains("panicked"), "case {i}: {needle:?} not in {err}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn shield_needs_an_unconstrained_policy_and_a_valid_backup() {
+    let dir = temp_dir("shield");
+    let shipped = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../experiments/car_following_shield_90.ron"),
+    )
+    .unwrap();
+    let cases = [
+        (shipped.replace("penalty: Fixed(0.0)", "penalty: Fixed(1.0)"), "algorithm.policy.penalty"),
+        (shipped.replace("look_ahead: 20", "look_ahead: 0"), "algorithm.shield.look_ahead"),
+        (shipped.replace("violation_penalty: 1000.0)", "violation_penalty: 1000.0), backup: Some([9.0])"), "backup"),
+    ];
+    for (i, (text, needle)) in cases.iter().enumerate() {
+        let exp = dir.join("shield.ron");
+        std::fs::write(&exp, text).unwrap();
+        let out = bin().arg("run").arg(&exp).arg("--out").arg(dir.join(format!("bad{i}"))).output().unwrap();
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "case {i}: {err}");
+        assert!(err.contains(needle) && !err.contains("panicked"), "case {i}: {needle:?} not in {err}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
 #[test]
 fn check_passes_on_the_shipped_plants() {
     for file in
