@@ -278,6 +278,14 @@ impl Qp {
         Some(Built { solver, p_slot, a_slot, p_nz, a_nz, q: q.to_vec(), b: b.to_vec() })
     }
 
+    /// Forgets the built solver: the next solve builds it again, with the
+    /// equilibration of that problem. Controllers call it at the start of a
+    /// batch of episodes, so that results do not depend on which thread
+    /// solved which problem first.
+    pub fn reset(&mut self) {
+        self.solver = None;
+    }
+
     /// The last solution (valid after [`QpStatus::Solved`]).
     pub fn solution(&self) -> &[f64] {
         &self.x

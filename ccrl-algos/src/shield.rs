@@ -386,6 +386,9 @@ impl<S: System, P: Policy, B: Backup> Policy for Shield<S, P, B> {
     }
 
     fn start_episodes(&self, scratch: &mut Self::Scratch, rows: usize) {
+        // A fresh solver per batch: its equilibration then depends only on
+        // the batch, not on the thread that ran an earlier one.
+        scratch.qp.reset();
         self.policy.start_episodes(&mut scratch.policy, rows);
     }
 

@@ -232,7 +232,11 @@ impl<S: System> Smpc<S> {
 
     /// Forgets every plan: the next step of each of `rows` episodes starts
     /// from a neutral plan.
+    ///
+    /// The QP solver is rebuilt too, so a batch's results depend only on its
+    /// own episodes (and not on the thread that ran an earlier batch).
     pub fn start(&self, scratch: &mut SmpcScratch, rows: usize) {
+        scratch.qp.reset();
         let len = self.config.prediction_horizon * self.system.action_dim();
         if scratch.plans.len() < rows {
             scratch.plans.resize_with(rows, || vec![0.0; len]);

@@ -253,3 +253,33 @@ fn smpc_actions_match_a_tight_solve() {
     eprintln!("largest action difference to the tight solve: {worst:.2e} m/s²");
     assert!(worst < 0.05, "largest action difference {worst} m/s²");
 }
+
+/// Closed-loop evaluation of SMPC and of the shield gives bit-identical
+/// outcomes on one and on two threads: every batch starts its own solver.
+/// SMPC runs on the nonlinear drag plant, whose QP matrices change from
+/// state to state (so a solver equilibrated on another batch's first
+/// problem would give other last digits).
+#[test]
+fn online_controllers_are_deterministic_across_thread_counts() {
+    use ccrl_core::evaluation::{simulate, SimulationSettings};
+    use ccrl_core::initial::InitialDistribution;
+    let initial = InitialDistribution::UniformBox { low: vec![4.0, 5.0, 5.0], high: vec![6.0, 7.0, 7.0] };
+    let settings = SimulationSettings { trajectories: 96, steps: 25, chunk_size: 4, gamma: 0.98, seed: 5 };
+    let mut config = SmpcConfig::new(0.1, 25, 0.98);
+    config.prediction_horizon = 10;
+    let drag = ccrl_systems::CarFollowingDrag::new(Default::default()).unwrap();
+    let smpc = Smpc::new(drag, config).unwrap();
+    let sh = shield(3.0);
+    let on = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let a = simulate(smpc.system(), &smpc, &initial, &settings, Purpose::EvalSafety).unwrap();
+            let b = simulate(sh.system(), &sh, &initial, &settings, Purpose::EvalSafety).unwrap();
+            (a, b)
+        })
+    };
+    let (one, two) = (on(1), on(2));
+    assert_eq!(one, two);
+    // Sanity: the outcomes are not all the same (the check has teeth).
+    assert!(one.0.iter().any(|o| o.discounted_return != one.0[0].discounted_return));
+}
