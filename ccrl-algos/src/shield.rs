@@ -13,7 +13,10 @@
 //! where `x̄` is the noise-free trajectory that applies `ā = π(s)` (clipped)
 //! and then the backup controller, `S_i = ∂x̄_i/∂a` its sensitivity to the
 //! first action, `σ_i` the propagated standard deviation of `h` under the
-//! backup's closed loop ([`Tube`]) and `z = Φ⁻¹(1 - delta/H_s)`. A one-step
+//! backup's closed loop ([`Tube`]) and `z = Φ⁻¹(1 - delta/R)`, with `R`
+//! the steps the risk is split over: for a joint constraint over an episode
+//! of `N` steps, `R = N` (Boole: the shield protects every step in turn);
+//! `ShieldConfig::risk_steps = None` uses the look-ahead. A one-step
 //! shield cannot work on car-following: the action reaches the gap only two
 //! steps later. The slacks make the projection always solvable; steps that
 //! need them are counted, as are steps the solver fails on (the backup's
@@ -92,7 +95,8 @@ pub struct ShieldConfig {
     /// Steps `H_s` the backup must keep the tightened constraint.
     pub look_ahead: usize,
     /// Steps the risk is split over (`delta_i = delta / risk_steps`); `None`
-    /// uses the look-ahead.
+    /// uses the look-ahead. For a joint chance constraint over an episode of
+    /// `N` steps set it to `N` (the CLI does): each step may spend its share.
     pub risk_steps: Option<usize>,
     /// Weight of the exact L1 penalty on violated tightened constraints.
     pub violation_penalty: f64,
