@@ -62,7 +62,7 @@ fn controllers(c: &mut Criterion) {
             .unwrap();
     bench_policy(c, "policy_step_2x64", &plant, &actor);
     let backup = ConstantBackup::most_reducing_bound(&plant, &[5.0, 6.0, 6.0], 20);
-    let shield = Shield::new(plant.clone(), actor, backup, 0.1, ShieldConfig::default()).unwrap();
+    let shield = Shield::new(plant.clone(), actor, backup, 0.1, 80, ShieldConfig::default()).unwrap();
     bench_policy(c, "shield_step_h20", &plant, &shield);
 }
 

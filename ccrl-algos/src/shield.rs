@@ -15,8 +15,10 @@
 //! first action, `σ_i` the propagated standard deviation of `h` under the
 //! backup's closed loop ([`Tube`]) and `z = Φ⁻¹(1 - delta/R)`, with `R`
 //! the steps the risk is split over: for a joint constraint over an episode
-//! of `N` steps, `R = N` (Boole: the shield protects every step in turn);
-//! `ShieldConfig::risk_steps = None` uses the look-ahead. A one-step
+//! of `N` steps, `R = N` (Boole: the shield protects every step in turn),
+//! which is what `ShieldConfig::risk_steps = None` means. Splitting over
+//! the look-ahead instead is too loose: every step may spend the per-step
+//! share again. A one-step
 //! shield cannot work on car-following: the action reaches the gap only two
 //! steps later. The slacks make the projection always solvable; steps that
 //! need them are counted, as are steps the solver fails on (the backup's
@@ -95,8 +97,8 @@ pub struct ShieldConfig {
     /// Steps `H_s` the backup must keep the tightened constraint.
     pub look_ahead: usize,
     /// Steps the risk is split over (`delta_i = delta / risk_steps`); `None`
-    /// uses the look-ahead. For a joint chance constraint over an episode of
-    /// `N` steps set it to `N` (the CLI does): each step may spend its share.
+    /// uses the episode length given to [`Shield::new`], which Boole's
+    /// inequality needs for a joint chance constraint over the episode.
     pub risk_steps: Option<usize>,
     /// Weight of the exact L1 penalty on violated tightened constraints.
     pub violation_penalty: f64,
@@ -172,15 +174,26 @@ const SOFT_TOLERANCE: f64 = 1e-5;
 const CORRECTION_TOLERANCE: f64 = 1e-9;
 
 impl<S: System, P: Policy, B: Backup> Shield<S, P, B> {
-    /// The shield of `policy` with risk `delta`.
-    pub fn new(system: S, policy: P, backup: B, delta: f64, config: ShieldConfig) -> Result<Self> {
+    /// The shield of `policy` keeping the joint risk over episodes of
+    /// `episode_steps` steps below `delta`.
+    pub fn new(
+        system: S,
+        policy: P,
+        backup: B,
+        delta: f64,
+        episode_steps: usize,
+        config: ShieldConfig,
+    ) -> Result<Self> {
         config.validate("shield")?;
         if !(delta > 0.0 && delta < 1.0) {
             return Err(Error::config("delta", "must lie in (0, 1)"));
         }
+        if episode_steps == 0 {
+            return Err(Error::config("episode_steps", "must be at least 1"));
+        }
         ccrl_core::Error::check_dim("shielded policy state dimension", system.state_dim(), policy.state_dim())?;
         ccrl_core::Error::check_dim("shielded policy action dimension", system.action_dim(), policy.action_dim())?;
-        let z = normal_quantile(1.0 - delta / config.risk_steps.unwrap_or(config.look_ahead) as f64);
+        let z = normal_quantile(1.0 - delta / config.risk_steps.unwrap_or(episode_steps) as f64);
         let noise_cov = noise_covariance(&system);
         Ok(Self { system, policy, backup, config, z, noise_cov, counters: StepCounters::default() })
     }

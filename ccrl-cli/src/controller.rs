@@ -63,11 +63,8 @@ impl Controller {
                     None => ConstantBackup::most_reducing_bound(&system, &centre(&config.initial), c.shield.look_ahead),
                 };
                 let actor = actor.ok_or_else(need)?;
-                // The chance constraint is joint over the episode's N steps:
-                // Boole's inequality gives each step delta / N.
-                let mut shield = c.shield.clone();
-                shield.risk_steps = Some(shield.risk_steps.unwrap_or(c.policy.horizon));
-                Controller::Shield(Box::new(Shield::new(system, actor, backup, c.policy.delta, shield)?))
+                let shield = Shield::new(system, actor, backup, c.policy.delta, c.policy.horizon, c.shield.clone())?;
+                Controller::Shield(Box::new(shield))
             }
         })
     }

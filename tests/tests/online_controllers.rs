@@ -190,7 +190,7 @@ fn shield(proposal: f64) -> Shield<CarFollowing, Constant> {
     let plant = CarFollowing::paper();
     let backup = ConstantBackup::most_reducing_bound(&plant, &[5.0, 6.0, 6.0], 20);
     assert_eq!(backup.action, vec![-4.0], "full braking reduces the gap constraint most");
-    Shield::new(plant, Constant(proposal), backup, 0.1, ShieldConfig::default()).unwrap()
+    Shield::new(plant, Constant(proposal), backup, 0.1, 80, ShieldConfig::default()).unwrap()
 }
 
 #[test]
