@@ -9,7 +9,7 @@
 
 use ccrl_algos::ccac::{Ccac, CcacConfig};
 use ccrl_algos::executor::{Executor, StopRule};
-use ccrl_algos::network::NetworkConfig;
+use ccrl_algos::network::{InputScaling, NetworkConfig};
 use ccrl_algos::penalty::{PenaltyRule, Weighting};
 use ccrl_algos::trainer::Trainer;
 use ccrl_core::activation::Activation;
@@ -76,6 +76,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         weighting: Weighting::Relative,
         actor: NetworkConfig { hidden: vec![32, 32], activation: Activation::Relu },
         critic: NetworkConfig { hidden: vec![32, 32], activation: Activation::Relu },
+        inputs: InputScaling::Raw,
+        critic_states: Default::default(),
         actor_lr: Schedule::Exponential { start: 1e-3, end: 1e-4, iterations: 300 },
         critic_lr: Schedule::Constant(1e-3),
         stop: StopRule::iterations(300),

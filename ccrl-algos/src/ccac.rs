@@ -20,7 +20,7 @@
 //! documented on [`Weighting`].
 
 use crate::executor::StopRule;
-use crate::network::NetworkConfig;
+use crate::network::{InputScaling, NetworkConfig};
 use crate::penalty::{PenaltyRule, Weighting};
 use crate::record::IterationRecord;
 use crate::trainer::Trainer;
@@ -29,7 +29,7 @@ use ccrl_core::adam::Adam;
 use ccrl_core::initial::InitialDistribution;
 use ccrl_core::policy::{Actor, Critic};
 use ccrl_core::rng::{stream, Purpose};
-use ccrl_core::rollout::{ActorGradient, GradientRequest, Rollout, RolloutSettings};
+use ccrl_core::rollout::{ActorGradient, CriticStates, GradientRequest, Rollout, RolloutSettings};
 use ccrl_core::scalar::Precision;
 use ccrl_core::schedule::Schedule;
 use ccrl_core::System;
@@ -70,6 +70,12 @@ pub struct CcacConfig {
     /// Critic hidden layers (paper: 2 x 64 ReLU).
     #[serde(default)]
     pub critic: NetworkConfig,
+    /// What the networks see: `Raw` (the paper) or `Standardized`.
+    #[serde(default)]
+    pub inputs: InputScaling,
+    /// Where the critic is fitted: `Initial` (the paper) or `Every(k)`.
+    #[serde(default)]
+    pub critic_states: CriticStates,
     /// Actor learning rate per iteration (paper: 3.6e-4 decaying to 2e-5).
     pub actor_lr: Schedule,
     /// Critic learning rate per iteration (paper: 2e-4).
@@ -114,6 +120,7 @@ impl CcacConfig {
             gamma: self.gamma,
             eta: self.eta,
             precision: self.precision,
+            critic_states: self.critic_states,
         }
     }
 }
@@ -133,6 +140,9 @@ pub struct CcacState {
     pub critic_opt: Adam,
     /// Iterations done.
     pub iteration: u64,
+    /// The Lagrange multiplier of the `Lagrangian` penalty (0 otherwise).
+    #[serde(default)]
+    pub multiplier: f64,
 }
 
 /// The CCAC trainer on system `S`.
@@ -145,6 +155,7 @@ pub struct Ccac<'a, S: System> {
     actor_opt: Adam,
     critic_opt: Adam,
     iteration: u64,
+    multiplier: f64,
     step: Vec<f64>,
     previous: Vec<f64>,
     name: String,
@@ -157,8 +168,12 @@ impl<'a, S: System> Ccac<'a, S> {
         config.validate("algorithm")?;
         let (n, m) = (system.state_dim(), system.action_dim());
         let mut rng = stream(seed, Purpose::Init, 0, 0);
-        let actor = Actor::new(config.actor.build(n, m, &mut rng)?, system.action_bounds().clone())?;
-        let critic = Critic::new(config.critic.build(n + m, 1, &mut rng)?, n, m)?;
+        let mut actor_net = config.actor.build(n, m, &mut rng)?;
+        actor_net.set_input_map(config.inputs.state_map(initial))?;
+        let mut critic_net = config.critic.build(n + m, 1, &mut rng)?;
+        critic_net.set_input_map(config.inputs.state_action_map(initial, system.action_bounds()))?;
+        let actor = Actor::new(actor_net, system.action_bounds().clone())?;
+        let critic = Critic::new(critic_net, n, m)?;
         Self::from_parts(system, initial, config, seed, actor, critic)
     }
 
@@ -184,6 +199,7 @@ impl<'a, S: System> Ccac<'a, S> {
             actor,
             critic,
             iteration: 0,
+            multiplier: 0.0,
             step: vec![0.0; pa],
             previous: Vec::with_capacity(pa.max(pc)),
             name,
@@ -207,6 +223,13 @@ impl<'a, S: System> Ccac<'a, S> {
         if actor.net.sizes() != expected || actor.net.activation() != config.actor.activation {
             return Err(Error::config("checkpoint", "its actor does not match the experiment's actor settings"));
         }
+        let wants_map = config.inputs != InputScaling::Raw;
+        if actor.net.input_map().is_some() != wants_map || critic.net.input_map().is_some() != wants_map {
+            return Err(Error::config(
+                "checkpoint",
+                "its networks' input scaling differs from the experiment's `inputs`",
+            ));
+        }
         if actor.bounds != *system.action_bounds() {
             return Err(Error::config("checkpoint", "its action bounds differ from the system's"));
         }
@@ -223,6 +246,7 @@ impl<'a, S: System> Ccac<'a, S> {
         trainer.actor_opt = state.actor_opt;
         trainer.critic_opt = state.critic_opt;
         trainer.iteration = state.iteration;
+        trainer.multiplier = state.multiplier;
         Ok(trainer)
     }
 
@@ -234,6 +258,7 @@ impl<'a, S: System> Ccac<'a, S> {
             actor_opt: self.actor_opt.clone(),
             critic_opt: self.critic_opt.clone(),
             iteration: self.iteration,
+            multiplier: self.multiplier,
         }
     }
 
@@ -277,8 +302,9 @@ impl<S: System> Trainer for Ccac<'_, S> {
     fn next_iter(&mut self, wall_seconds: f64) -> Result<IterationRecord> {
         let k = self.iteration;
         let (delta, weighting, penalty) = (self.config.delta, self.config.weighting, self.config.penalty.clone());
+        let lambda = self.multiplier;
         let outcome = self.rollout.run_adaptive(&self.actor, &self.critic, self.seed, k, |fwd| {
-            let w = penalty.weight(k, delta, fwd.safe_probability());
+            let w = penalty.weight(k, lambda, delta, fwd.safe_probability());
             if w > 0.0 && weighting.needs_separate() {
                 GradientRequest::Separate
             } else {
@@ -287,7 +313,7 @@ impl<S: System> Trainer for Ccac<'_, S> {
             }
         })?;
         let p_s = outcome.safe_probability();
-        let w = penalty.weight(k, delta, p_s);
+        let w = penalty.weight(k, lambda, delta, p_s);
         check_finite(k, "reward objective J_r", &[outcome.reward_objective])?;
         check_finite(k, "critic loss", &[outcome.critic_loss])?;
         check_finite(k, "critic gradient", &outcome.critic_gradient)?;
@@ -317,13 +343,14 @@ impl<S: System> Trainer for Ccac<'_, S> {
         check_finite(k, "actor parameters", self.actor.net.params())?;
         check_finite(k, "critic parameters", self.critic.net.params())?;
         self.iteration += 1;
+        self.multiplier = penalty.advance(lambda, delta, p_s);
         Ok(IterationRecord {
             iteration: k,
             wall_seconds,
             safe_probability: p_s,
             reward_objective: outcome.reward_objective,
             constraint_objective: outcome.constraint_objective,
-            penalty_factor: penalty.factor(k),
+            penalty_factor: penalty.factor(k, lambda),
             penalty_weight: w,
             critic_loss: outcome.critic_loss,
             actor_lr,

@@ -5,8 +5,10 @@
 //! [`observer::Observer`]s that log, draw progress or keep checkpoints.
 //!
 //! - [`ccac`]: the chance-constrained actor-critic of the CCAC paper.
+//! - [`ccac_pi`]: CCAC-PI, the preset that changes four of its settings.
 //! - [`penalty`]: its adaptive penalty weight, the fixed weight of the FWP
-//!   baseline, and the three weightings.
+//!   baseline, and the three weightings;
+//! - [`lagrangian`]: the PI-controlled multiplier of CCAC-PI.
 //! - [`mfpd`]: the model-free primal-dual baseline (MF-PD).
 //!
 //! Online safety controllers, behind the same [`ccrl_core::policy::Policy`]
@@ -19,9 +21,11 @@
 //!   linearised noise propagation and the local reward model they share.
 
 pub mod ccac;
+pub mod ccac_pi;
 pub mod controller_stats;
 pub mod error;
 pub mod executor;
+pub mod lagrangian;
 pub mod mfpd;
 pub mod network;
 pub mod observer;

@@ -1,6 +1,9 @@
 //! Network architecture settings shared by the trainers.
 
 use ccrl_core::activation::Activation;
+use ccrl_core::bounds::ActionBounds;
+use ccrl_core::initial::InitialDistribution;
+use ccrl_core::input_map::InputMap;
 use ccrl_core::mlp::Mlp;
 use rand::Rng;
 use serde::{Deserialize, Serialize};
@@ -40,5 +43,39 @@ impl NetworkConfig {
         sizes.extend(&self.hidden);
         sizes.push(outputs);
         Ok(Mlp::new(&sizes, self.activation, rng)?)
+    }
+}
+
+/// What the actor and the critic see of the state (and the critic of the
+/// action).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum InputScaling {
+    /// The raw values, as in the paper.
+    #[default]
+    Raw,
+    /// Standardised by a fixed [`InputMap`]: states by the mean and spread
+    /// of the initial distribution, actions (critic) by the centre and
+    /// spread of the action box.
+    Standardized,
+}
+
+impl InputScaling {
+    /// The map of a state input, if any.
+    pub fn state_map(self, initial: &InitialDistribution) -> Option<InputMap> {
+        match self {
+            InputScaling::Raw => None,
+            InputScaling::Standardized => Some(InputMap::standardize(initial)),
+        }
+    }
+
+    /// The map of a `[state, action]` input, if any: the action as if
+    /// uniform on its box.
+    pub fn state_action_map(self, initial: &InitialDistribution, bounds: &ActionBounds) -> Option<InputMap> {
+        let state = self.state_map(initial)?;
+        let action = InputMap::standardize(&InitialDistribution::UniformBox {
+            low: bounds.low().to_vec(),
+            high: bounds.high().to_vec(),
+        });
+        Some(state.concat(action))
     }
 }

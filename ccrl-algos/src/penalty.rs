@@ -4,8 +4,10 @@
 //! `w_k = max(1 - delta - p_s, 0) * b_k` and `b_k = min(b0 * rate^k, b_max)`:
 //! the weight is zero while the estimated safe probability meets the
 //! threshold and grows with the violation and with the iteration count.
-//! How the two gradients are combined is a [`Weighting`].
+//! How the two gradients are combined is a [`Weighting`]. The PI multiplier
+//! of [`crate::lagrangian`] is the alternative without the dead band.
 
+use crate::lagrangian::PiLagrangian;
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
 
@@ -68,6 +70,9 @@ pub enum PenaltyRule {
     /// FWP (fixed-weight penalty): the same weight `w` at every iteration,
     /// whatever the safe probability.
     Fixed(f64),
+    /// A PI-controlled Lagrange multiplier ([`PiLagrangian`]): no dead
+    /// band, no offset; the weight of CCAC-PI.
+    Lagrangian(PiLagrangian),
 }
 
 impl Default for PenaltyRule {
@@ -83,30 +88,45 @@ impl PenaltyRule {
             PenaltyRule::Adaptive(s) => s.validate(field),
             PenaltyRule::Fixed(w) if w.is_finite() && *w >= 0.0 => Ok(()),
             PenaltyRule::Fixed(w) => Err(Error::config(field, format!("fixed weight must be non-negative, got {w}"))),
+            PenaltyRule::Lagrangian(pi) => pi.validate(field),
         }
     }
 
-    /// The weight on `grad J_c` at iteration `k` given this iteration's `p_s`.
-    pub fn weight(&self, k: u64, delta: f64, safe_probability: f64) -> f64 {
+    /// The weight on `grad J_c` at iteration `k` given this iteration's `p_s`
+    /// and the multiplier `lambda` (used by `Lagrangian` only).
+    pub fn weight(&self, k: u64, lambda: f64, delta: f64, safe_probability: f64) -> f64 {
         match self {
             PenaltyRule::Adaptive(s) => s.weight(k, delta, safe_probability),
             PenaltyRule::Fixed(w) => *w,
+            PenaltyRule::Lagrangian(pi) => pi.weight(lambda, delta, safe_probability),
         }
     }
 
-    /// The penalty factor `b_k` (the fixed weight itself for FWP).
-    pub fn factor(&self, k: u64) -> f64 {
+    /// The multiplier after an iteration that measured `safe_probability`
+    /// (unchanged, zero, for the rules without one).
+    pub fn advance(&self, lambda: f64, delta: f64, safe_probability: f64) -> f64 {
+        match self {
+            PenaltyRule::Lagrangian(pi) => pi.advance(lambda, delta, safe_probability),
+            PenaltyRule::Adaptive(_) | PenaltyRule::Fixed(_) => lambda,
+        }
+    }
+
+    /// The penalty factor reported per iteration: `b_k`, the fixed weight
+    /// itself for FWP, the multiplier `lambda` for `Lagrangian`.
+    pub fn factor(&self, k: u64, lambda: f64) -> f64 {
         match self {
             PenaltyRule::Adaptive(s) => s.factor(k),
             PenaltyRule::Fixed(w) => *w,
+            PenaltyRule::Lagrangian(_) => lambda,
         }
     }
 
-    /// The method's name in reports: `CCAC`, or `FWP-<w>`.
+    /// The method's name in reports: `CCAC`, `FWP-<w>` or `CCAC-PI`.
     pub fn method_name(&self) -> String {
         match self {
             PenaltyRule::Adaptive(_) => "CCAC".into(),
             PenaltyRule::Fixed(w) => format!("FWP-{w}"),
+            PenaltyRule::Lagrangian(_) => "CCAC-PI".into(),
         }
     }
 }

@@ -11,7 +11,7 @@ use ccrl_core::activation::Activation;
 use ccrl_core::check::{check_jacobians, check_rollout_gradients, sample_points, CheckItem};
 use ccrl_core::policy::{Actor, Critic};
 use ccrl_core::rng::{stream, Purpose};
-use ccrl_core::rollout::RolloutSettings;
+use ccrl_core::rollout::{CriticStates, RolloutSettings};
 use ccrl_core::scalar::Precision;
 use ccrl_core::System;
 use std::path::Path;
@@ -84,6 +84,7 @@ pub fn check(path: &Path, samples: usize, directions: usize) -> Result<CheckOutc
         gamma,
         eta,
         precision: Precision::F64,
+        critic_states: CriticStates::Initial,
     };
     let rollout =
         check_rollout_gradients(&system, &config.initial, &actor, &critic, settings, directions, config.seed)?;

@@ -2,6 +2,7 @@
 
 use anyhow::{Context, Result};
 use ccrl_algos::ccac::CcacConfig;
+use ccrl_algos::ccac_pi::CcacPiConfig;
 use ccrl_algos::mfpd::MfpdConfig;
 use ccrl_algos::penalty::PenaltyRule;
 use ccrl_algos::shield::ShieldConfig;
@@ -42,7 +43,11 @@ fn default_checkpoint_every() -> u64 {
 }
 
 /// The algorithm and its settings.
+///
+/// A preset (`CcacPi`) is expanded into the configuration it stands for as
+/// the file is read, so the saved `experiment.ron` lists every setting.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(from = "AlgorithmFile")]
 pub enum AlgorithmConfig {
     /// Model-based actor-critic: CCAC with `penalty: Adaptive(..)`, the FWP
     /// baseline with `penalty: Fixed(w)`.
@@ -54,6 +59,29 @@ pub enum AlgorithmConfig {
     /// Safety shielding: an unconstrained policy trained by the model-based
     /// trainer, projected each step onto the actions a backup keeps safe.
     Shield(ShieldExperiment),
+}
+
+/// [`AlgorithmConfig`] as a file may write it, presets included.
+#[derive(Deserialize)]
+enum AlgorithmFile {
+    Ccac(CcacConfig),
+    /// CCAC-PI with its defaults; any field may be given.
+    CcacPi(CcacPiConfig),
+    Mfpd(MfpdConfig),
+    Smpc(SmpcConfig),
+    Shield(ShieldExperiment),
+}
+
+impl From<AlgorithmFile> for AlgorithmConfig {
+    fn from(file: AlgorithmFile) -> Self {
+        match file {
+            AlgorithmFile::Ccac(c) => AlgorithmConfig::Ccac(c),
+            AlgorithmFile::CcacPi(p) => AlgorithmConfig::Ccac(p.into()),
+            AlgorithmFile::Mfpd(c) => AlgorithmConfig::Mfpd(c),
+            AlgorithmFile::Smpc(c) => AlgorithmConfig::Smpc(c),
+            AlgorithmFile::Shield(c) => AlgorithmConfig::Shield(c),
+        }
+    }
 }
 
 /// The shielding method: how its unconstrained policy is trained and how

@@ -9,6 +9,8 @@ pub mod config;
 pub mod controller;
 pub mod files;
 pub mod metrics;
+pub mod outcomes;
+pub mod paired;
 pub mod plot;
 pub mod progress;
 pub mod run;

@@ -5,6 +5,7 @@ use crate::config::{AlgorithmConfig, ExperimentConfig};
 use crate::controller::{Controller, POLICY_FILE};
 use crate::files::{write_atomic, write_json};
 use crate::metrics::MetricsCsv;
+use crate::outcomes::{self, EvaluationSamples, OUTCOMES_FILE};
 use crate::plot::{draw_panels, Panel, Series};
 use crate::progress::Progress;
 use crate::summary::Summary;
@@ -14,7 +15,9 @@ use ccrl_algos::executor::Executor;
 use ccrl_algos::mfpd::Mfpd;
 use ccrl_algos::observer::StopReason;
 use ccrl_algos::record::IterationRecord;
-use ccrl_core::evaluation::{estimate_reward, estimate_safety, SimulationSettings};
+use ccrl_core::evaluation::{simulate_sample, RewardEstimate, SafetyEstimate, SimulationSettings};
+use ccrl_core::rng::Purpose;
+use ccrl_core::System;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -139,7 +142,8 @@ fn train(config: &ExperimentConfig, out: &Path, resume: Option<CheckpointData>) 
 /// summary.
 fn evaluate_online(config: &ExperimentConfig, out: &Path) -> Result<()> {
     let controller = Controller::build(config, None).map_err(InputError)?;
-    let summary = evaluate(config, &controller, &[], "online controller (no training)", 0.0, None)?;
+    let (summary, samples) = evaluate(config, &controller, &[], "online controller (no training)", 0.0, None)?;
+    write_outcomes(config, out, &samples)?;
     write_json(&out.join(SUMMARY_FILE), &summary)?;
     println!("{}", serde_json::to_string_pretty(&summary)?);
     Ok(())
@@ -181,7 +185,8 @@ fn finish<T: Saveable>(
         StopReason::Converged => "converged",
     };
     let controller = Controller::build(config, Some(actor))?;
-    let summary = evaluate(config, &controller, &outcome.records, reason, outcome.wall_seconds, None)?;
+    let (summary, samples) = evaluate(config, &controller, &outcome.records, reason, outcome.wall_seconds, None)?;
+    write_outcomes(config, out, &samples)?;
     plot_run(config, &outcome.records, out)?;
     // The summary goes last: its presence marks a finished run.
     write_json(&out.join(SUMMARY_FILE), &summary)?;
@@ -197,9 +202,53 @@ pub fn eval(dir: &Path, trajectories: Option<usize>) -> Result<()> {
     let previous: Option<Summary> =
         std::fs::read_to_string(dir.join(SUMMARY_FILE)).ok().and_then(|t| serde_json::from_str(&t).ok());
     let (reason, wall) = previous.map(|s| (s.stop_reason, s.wall_seconds)).unwrap_or(("unknown".into(), 0.0));
-    let summary = evaluate(&config, &controller, &records, &reason, wall, trajectories)?;
+    let (summary, _) = evaluate(&config, &controller, &records, &reason, wall, trajectories)?;
     println!("{}", serde_json::to_string_pretty(&summary)?);
     Ok(())
+}
+
+/// Writes every evaluation trajectory of the run to `outcomes.csv`.
+fn write_outcomes(config: &ExperimentConfig, out: &Path, samples: &EvaluationSamples) -> Result<()> {
+    let n = config.system.build()?.state_dim();
+    outcomes::write(&out.join(OUTCOMES_FILE), samples, n)
+}
+
+/// The two evaluation samples' settings of an experiment: the
+/// joint-constraint sample (with `trajectories` replacing the experiment's
+/// count if given) and the long-rollout reward sample. Two runs with equal
+/// settings see the same initial states and noise.
+pub fn evaluation_settings(
+    config: &ExperimentConfig,
+    trajectories: Option<usize>,
+) -> (SimulationSettings, SimulationSettings) {
+    let e = &config.evaluation;
+    let safety = SimulationSettings {
+        trajectories: trajectories.unwrap_or(e.trajectories),
+        steps: e.horizon.unwrap_or(config.algorithm.horizon()),
+        chunk_size: e.chunk_size,
+        gamma: 1.0,
+        seed: config.seed,
+    };
+    let reward = SimulationSettings {
+        trajectories: e.reward_trajectories,
+        steps: e.reward_steps,
+        chunk_size: e.chunk_size,
+        gamma: config.algorithm.gamma(),
+        seed: config.seed,
+    };
+    (safety, reward)
+}
+
+/// Simulates both evaluation samples of `controller` with the given settings.
+pub fn simulate_evaluation(
+    config: &ExperimentConfig,
+    controller: &Controller,
+    settings: &(SimulationSettings, SimulationSettings),
+) -> Result<EvaluationSamples> {
+    let system = config.system.build()?;
+    let safety = simulate_sample(&system, controller, &config.initial, &settings.0, Purpose::EvalSafety)?;
+    let reward = simulate_sample(&system, controller, &config.initial, &settings.1, Purpose::EvalReward)?;
+    Ok(EvaluationSamples { safety, reward })
 }
 
 fn evaluate(
@@ -209,26 +258,17 @@ fn evaluate(
     reason: &str,
     wall_seconds: f64,
     trajectories: Option<usize>,
-) -> Result<Summary> {
-    let system = config.system.build()?;
-    let e = &config.evaluation;
-    let horizon = e.horizon.unwrap_or(config.algorithm.horizon());
-    let trajectories = trajectories.unwrap_or(e.trajectories);
-    if trajectories == 0 {
+) -> Result<(Summary, EvaluationSamples)> {
+    if trajectories == Some(0) {
         return Err(InputError(anyhow::anyhow!("--trajectories: must be at least 1")).into());
     }
+    let settings = evaluation_settings(config, trajectories);
+    let horizon = settings.0.steps;
     let start = Instant::now();
     controller.reset_stats();
-    let safety =
-        estimate_safety(&system, controller, &config.initial, horizon, trajectories, e.chunk_size, config.seed)?;
-    let reward_settings = SimulationSettings {
-        trajectories: e.reward_trajectories,
-        steps: e.reward_steps,
-        chunk_size: e.chunk_size,
-        gamma: config.algorithm.gamma(),
-        seed: config.seed,
-    };
-    let reward = estimate_reward(&system, controller, &config.initial, &reward_settings)?;
+    let samples = simulate_evaluation(config, controller, &settings)?;
+    let safety = SafetyEstimate::from_outcomes(&samples.safety.outcomes);
+    let reward = RewardEstimate::from_outcomes(&samples.reward.outcomes, settings.1.steps)?;
     let delta = config.algorithm.delta();
     let failures = safety.trajectories - safety.safe;
     let mut notes = Vec::new();
@@ -247,7 +287,7 @@ fn evaluate(
             safety.trajectories
         ));
     }
-    Ok(Summary {
+    let summary = Summary {
         experiment: config.name.clone(),
         algorithm: config.algorithm.name(),
         delta,
@@ -269,7 +309,8 @@ fn evaluate(
         seed: config.seed,
         notes,
         controller_stats,
-    })
+    };
+    Ok((summary, samples))
 }
 
 fn plot_run(config: &ExperimentConfig, records: &[IterationRecord], out: &Path) -> Result<()> {

@@ -6,6 +6,7 @@
 use crate::config::ExperimentConfig;
 use crate::controller::Controller;
 use crate::metrics;
+use crate::paired::{self, PairedRun};
 use crate::plot::{draw_panels, Band, Panel, Series};
 use crate::run::{self, InputError};
 use crate::summary::Summary;
@@ -132,6 +133,7 @@ pub fn suite(path: &Path, out: Option<PathBuf>, list: bool) -> Result<()> {
 
 /// A finished run as the report reads it.
 struct RunResult {
+    dir: PathBuf,
     summary: Summary,
     records: Vec<ccrl_algos::record::IterationRecord>,
     config: ExperimentConfig,
@@ -145,7 +147,7 @@ fn load_run(dir: &Path) -> Result<RunResult> {
     // Online controllers (SMPC) train nothing and have no learning curve.
     let records = if config.algorithm.trains() { metrics::read(&dir.join("metrics.csv"))? } else { Vec::new() };
     let controller = Controller::load(dir, &config)?;
-    Ok(RunResult { summary, records, config, controller })
+    Ok(RunResult { dir: dir.to_path_buf(), summary, records, config, controller })
 }
 
 /// Iterations until the reward objective first covers 95% of its rise from
@@ -229,6 +231,24 @@ pub fn report(dir: &Path, suite_file: Option<&Path>) -> Result<()> {
             if it.is_nan() { "—".to_string() } else { format!("{it:.0}") }
         )?;
         writeln!(csv, "{threshold},{method},{},{pm},{psd},{pooled},{},{},{rm},{rsd},{it}", rs.len(), ci.low, ci.high)?;
+    }
+    let paired_runs: Vec<PairedRun<'_>> = runs
+        .iter()
+        .map(|r| PairedRun {
+            dir: &r.dir,
+            config: &r.config,
+            controller: &r.controller,
+            method: &r.summary.algorithm,
+            threshold: (r.summary.threshold * 1e6).round() as u64,
+        })
+        .collect();
+    for (table, file) in
+        [(paired::paired_tables(&paired_runs)?, "paired.csv"), (paired::region_tables(&paired_runs)?, "regions.csv")]
+    {
+        if let Some((more_md, more_csv)) = table {
+            md.push_str(&more_md);
+            std::fs::write(dir.join(file), more_csv)?;
+        }
     }
     std::fs::write(dir.join("tables.md"), &md)?;
     std::fs::write(dir.join("tables.csv"), &csv)?;

@@ -143,6 +143,38 @@ fn a_tiny_suite_runs_reports_and_lists() {
         let stats = &s["controller_stats"];
         assert!(stats["steps"].as_u64().unwrap() > 0 && stats["failed"].as_u64() == Some(0), "{name}: {stats}");
     }
+    // Every run keeps its evaluation trajectories; runs with the same
+    // evaluation settings and seed start from the same states.
+    let starts = |name: &str| -> Vec<String> {
+        let text = std::fs::read_to_string(out.join(name).join("outcomes.csv")).unwrap();
+        text.lines().skip(1).map(|l| l.split(',').skip(4).collect::<Vec<_>>().join(",")).collect()
+    };
+    let ccac_starts = starts("tiny_ccac-seed0");
+    assert_eq!(ccac_starts.len(), 500 + 100);
+    assert_eq!(ccac_starts, starts("tiny_fwp-seed0"));
+    assert_ne!(ccac_starts, starts("tiny_ccac-seed1"));
+    // Paired differences against each online controller, on its sample.
+    let paired = std::fs::read_to_string(out.join("paired.csv")).unwrap();
+    let row = |method: &str, reference: &str| -> Vec<String> {
+        let found = paired.lines().map(|l| l.split(',').map(String::from).collect::<Vec<_>>());
+        found.into_iter().find(|r| r[1] == method && r[2] == reference).unwrap_or_else(|| panic!("{paired}"))
+    };
+    let ccac_smpc = row("CCAC", "SMPC");
+    assert_eq!(ccac_smpc[3..6], ["1", "100", "20"], "one seed, SMPC's 100 + 20 trajectories: {paired}");
+    assert_eq!(row("CCAC", "shielding")[3..6], ["1", "200", "20"], "{paired}");
+    // The two directions of one pair are exact opposites.
+    let (a, b) = (row("SMPC", "shielding"), row("shielding", "SMPC"));
+    let (da, db): (f64, f64) = (a[8].parse().unwrap(), b[8].parse().unwrap());
+    assert!(da.is_finite() && da == -db, "{paired}");
+    assert!(md.contains("## Paired differences against the online controllers"), "{md}");
+    // Per-region safety: the three thirds of each component hold every trajectory.
+    let regions = std::fs::read_to_string(out.join("regions.csv")).unwrap();
+    let total: u64 = regions
+        .lines()
+        .filter(|l| l.contains(",CCAC,1,"))
+        .map(|l| l.split(',').nth(5).unwrap().parse::<u64>().unwrap())
+        .sum();
+    assert_eq!(total, 2 * 500, "{regions}");
     for fig in ["learning_curves", "gap_trajectories"] {
         let png = std::fs::read(out.join(format!("{fig}.png"))).unwrap();
         assert_eq!(&png[..8], b"\x89PNG\r\n\x1a\n", "{fig}");

@@ -29,8 +29,15 @@ fn rollout(c: &mut Criterion) {
     let mut group = c.benchmark_group("rollout_m8192_n80");
     group.sample_size(10);
     for (tag, precision) in [("f64", Precision::F64), ("f32", Precision::F32)] {
-        let settings =
-            RolloutSettings { trajectories: 8192, horizon: 80, chunk_size: chunk, gamma: 0.98, eta: 10.0, precision };
+        let settings = RolloutSettings {
+            trajectories: 8192,
+            horizon: 80,
+            chunk_size: chunk,
+            gamma: 0.98,
+            eta: 10.0,
+            precision,
+            critic_states: Default::default(),
+        };
         let mut engine = Rollout::new(&sys, &init, settings).unwrap();
         for threads in [1usize, 2] {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();

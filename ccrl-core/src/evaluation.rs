@@ -64,6 +64,44 @@ pub struct TrajectoryOutcome {
     pub discounted_return: f64,
 }
 
+/// What a closed-loop simulation produced, trajectory by trajectory.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Sample {
+    /// Outcome per trajectory, in trajectory order.
+    pub outcomes: Vec<TrajectoryOutcome>,
+    /// Initial state per trajectory, `state_dim` values each, in trajectory
+    /// order.
+    pub initial_states: Vec<f64>,
+}
+
+impl SafetyEstimate {
+    /// The estimate from per-trajectory outcomes.
+    pub fn from_outcomes(outcomes: &[TrajectoryOutcome]) -> Self {
+        let safe = outcomes.iter().filter(|o| o.safe).count() as u64;
+        let total = outcomes.len() as u64;
+        SafetyEstimate {
+            trajectories: total,
+            safe,
+            probability: safe as f64 / total as f64,
+            interval: wilson_interval(safe, total, Z_95),
+        }
+    }
+}
+
+impl RewardEstimate {
+    /// The estimate from per-trajectory outcomes of `steps`-step rollouts;
+    /// fails when the mean is not finite.
+    pub fn from_outcomes(outcomes: &[TrajectoryOutcome], steps: usize) -> Result<Self> {
+        let k = outcomes.len() as f64;
+        let mean = outcomes.iter().map(|o| o.discounted_return).sum::<f64>() / k;
+        let var = outcomes.iter().map(|o| (o.discounted_return - mean).powi(2)).sum::<f64>() / (k - 1.0).max(1.0);
+        if !mean.is_finite() {
+            return Err(Error::NonFinite { what: "evaluated discounted reward".into() });
+        }
+        Ok(RewardEstimate { trajectories: outcomes.len() as u64, steps, mean, std_error: (var / k).sqrt() })
+    }
+}
+
 /// Simulates `settings.trajectories` closed-loop trajectories of `policy`,
 /// chunks in parallel, results in trajectory order.
 pub fn simulate<S: System, P: Policy>(
@@ -73,6 +111,21 @@ pub fn simulate<S: System, P: Policy>(
     settings: &SimulationSettings,
     purpose: Purpose,
 ) -> Result<Vec<TrajectoryOutcome>> {
+    Ok(simulate_sample(system, policy, initial, settings, purpose)?.outcomes)
+}
+
+/// [`simulate`], keeping each trajectory's initial state too (for paired
+/// comparisons and per-region breakdowns). Trajectory `i` of chunk `c`
+/// depends only on `(seed, purpose, c)`, the chunk size and the chunk's
+/// row count, so two policies simulated with the same settings see the same
+/// initial states and noise.
+pub fn simulate_sample<S: System, P: Policy>(
+    system: &S,
+    policy: &P,
+    initial: &InitialDistribution,
+    settings: &SimulationSettings,
+    purpose: Purpose,
+) -> Result<Sample> {
     let (n, m, q) = (system.state_dim(), system.action_dim(), system.noise_dim());
     Error::check_dim("policy state dimension", n, policy.state_dim())?;
     Error::check_dim("policy action dimension", m, policy.action_dim())?;
@@ -82,7 +135,7 @@ pub fn simulate<S: System, P: Policy>(
     }
     let cap = settings.chunk_size;
     let chunks = settings.trajectories.div_ceil(cap);
-    let per_chunk: Vec<Vec<TrajectoryOutcome>> = (0..chunks)
+    let per_chunk: Vec<(Vec<TrajectoryOutcome>, Vec<f64>)> = (0..chunks)
         .into_par_iter()
         .map_init(
             || {
@@ -101,10 +154,11 @@ pub fn simulate<S: System, P: Policy>(
                 let rows = cap.min(settings.trajectories - first);
                 let mut rng = stream(settings.seed, purpose, 0, c as u64);
                 let mut out = vec![TrajectoryOutcome { safe: true, discounted_return: 0.0 }; rows];
-                for i in 0..rows {
-                    initial.sample(&mut rng, s);
+                let mut starts = vec![0.0; rows * n];
+                for (i, start) in starts.chunks_exact_mut(n).enumerate() {
+                    initial.sample(&mut rng, start);
                     for j in 0..n {
-                        states[i + j * rows] = s[j];
+                        states[i + j * rows] = start[j];
                     }
                 }
                 policy.start_episodes(scratch, rows);
@@ -129,11 +183,19 @@ pub fn simulate<S: System, P: Policy>(
                     }
                     discount *= settings.gamma;
                 }
-                out
+                (out, starts)
             },
         )
         .collect();
-    Ok(per_chunk.into_iter().flatten().collect())
+    let mut sample = Sample {
+        outcomes: Vec::with_capacity(settings.trajectories),
+        initial_states: Vec::with_capacity(settings.trajectories * n),
+    };
+    for (outcomes, starts) in per_chunk {
+        sample.outcomes.extend(outcomes);
+        sample.initial_states.extend(starts);
+    }
+    Ok(sample)
 }
 
 /// Joint safe probability over `horizon` steps on `trajectories` fresh
@@ -149,14 +211,7 @@ pub fn estimate_safety<S: System, P: Policy>(
 ) -> Result<SafetyEstimate> {
     let settings = SimulationSettings { trajectories, steps: horizon, chunk_size, gamma: 1.0, seed };
     let outcomes = simulate(system, policy, initial, &settings, Purpose::EvalSafety)?;
-    let safe = outcomes.iter().filter(|o| o.safe).count() as u64;
-    let total = outcomes.len() as u64;
-    Ok(SafetyEstimate {
-        trajectories: total,
-        safe,
-        probability: safe as f64 / total as f64,
-        interval: wilson_interval(safe, total, Z_95),
-    })
+    Ok(SafetyEstimate::from_outcomes(&outcomes))
 }
 
 /// Mean discounted reward over `steps`-step rollouts (stream purpose
@@ -168,11 +223,5 @@ pub fn estimate_reward<S: System, P: Policy>(
     settings: &SimulationSettings,
 ) -> Result<RewardEstimate> {
     let outcomes = simulate(system, policy, initial, settings, Purpose::EvalReward)?;
-    let k = outcomes.len() as f64;
-    let mean = outcomes.iter().map(|o| o.discounted_return).sum::<f64>() / k;
-    let var = outcomes.iter().map(|o| (o.discounted_return - mean).powi(2)).sum::<f64>() / (k - 1.0).max(1.0);
-    if !mean.is_finite() {
-        return Err(Error::NonFinite { what: "evaluated discounted reward".into() });
-    }
-    Ok(RewardEstimate { trajectories: outcomes.len() as u64, steps: settings.steps, mean, std_error: (var / k).sqrt() })
+    RewardEstimate::from_outcomes(&outcomes, settings.steps)
 }

@@ -74,6 +74,32 @@ impl InitialDistribution {
         }
     }
 
+    /// Mean and standard deviation of each component.
+    pub fn moments(&self) -> (Vec<f64>, Vec<f64>) {
+        match self {
+            Self::Fixed { state } => (state.clone(), vec![0.0; state.len()]),
+            Self::UniformBox { low, high } => (
+                low.iter().zip(high).map(|(l, h)| 0.5 * (l + h)).collect(),
+                low.iter().zip(high).map(|(l, h)| (h - l) / 12f64.sqrt()).collect(),
+            ),
+            Self::Gaussian { mean, std } => (mean.clone(), std.clone()),
+        }
+    }
+
+    /// The `q`-quantile of component `j` (`0 < q < 1`), or `None` when the
+    /// component has no spread (a fixed start, a zero width or deviation).
+    pub fn quantile(&self, j: usize, q: f64) -> Option<f64> {
+        let (mean, std) = self.moments();
+        if std.get(j).is_none_or(|s| *s <= 0.0) {
+            return None;
+        }
+        match self {
+            Self::Fixed { .. } => None,
+            Self::UniformBox { low, high } => Some(low[j] + q * (high[j] - low[j])),
+            Self::Gaussian { .. } => Some(mean[j] + std[j] * crate::noise::normal_quantile(q)),
+        }
+    }
+
     /// Draws one state into `out`.
     pub fn sample<R: Rng + ?Sized>(&self, rng: &mut R, out: &mut [f64]) {
         match self {

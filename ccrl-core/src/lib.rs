@@ -20,6 +20,7 @@ pub mod check;
 pub mod error;
 pub mod evaluation;
 pub mod initial;
+pub mod input_map;
 pub mod jacobian;
 pub mod mlp;
 pub mod noise;

@@ -5,11 +5,15 @@
 //! pass. The reverse pass takes a cotangent on the output and returns the
 //! gradient with respect to the weights (accumulated) and to the inputs.
 //!
+//! An optional fixed [`InputMap`] standardises the inputs before the first
+//! layer; the input gradient is taken with respect to the raw inputs.
+//!
 //! Parameters live in one flat vector so that optimisers, checkpoints and
 //! finite-difference checks see a plain `&[f64]`; layer `l` holds its weight
 //! matrix `W_l` (`in x out`, column-major) followed by its bias `b_l`.
 
 use crate::activation::Activation;
+use crate::input_map::InputMap;
 use crate::scalar::{bias_activate, column_sum, scale_by_slope, NetScalar};
 use crate::{Error, Result};
 use faer::{MatMut, MatRef};
@@ -23,6 +27,9 @@ pub struct Mlp {
     sizes: Vec<usize>,
     activation: Activation,
     params: Vec<f64>,
+    /// Fixed map applied to the inputs first; absent in the paper's networks.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    input: Option<InputMap>,
 }
 
 /// The hidden activations of one batch, kept for the reverse pass, in the
@@ -31,6 +38,8 @@ pub struct Mlp {
 pub struct MlpTape<T = f64> {
     capacity: usize,
     rows: usize,
+    /// The mapped inputs (empty without an input map).
+    input: Vec<T>,
     hidden: Vec<Vec<T>>,
     output: Vec<T>,
 }
@@ -79,7 +88,7 @@ impl Mlp {
         if let Some(i) = sizes.iter().position(|&s| s == 0) {
             return Err(Error::invalid(format!("network sizes[{i}]"), "layer sizes must be positive"));
         }
-        let mut net = Self { sizes: sizes.to_vec(), activation, params: Vec::new() };
+        let mut net = Self { sizes: sizes.to_vec(), activation, params: Vec::new(), input: None };
         let total = (0..net.num_layers()).map(|l| net.layer(l)).map(|l| l.inputs * l.outputs + l.outputs).sum();
         net.params = vec![0.0; total];
         for l in 0..net.num_layers() {
@@ -96,6 +105,21 @@ impl Mlp {
     /// Layer sizes, input first.
     pub fn sizes(&self) -> &[usize] {
         &self.sizes
+    }
+
+    /// The fixed map applied to the inputs, if any.
+    pub fn input_map(&self) -> Option<&InputMap> {
+        self.input.as_ref()
+    }
+
+    /// Sets (or removes) the fixed input map; fails if it does not fit the
+    /// input dimension. Tapes made before the change must be made again.
+    pub fn set_input_map(&mut self, map: Option<InputMap>) -> Result<()> {
+        if let Some(m) = &map {
+            m.validate(self.input_dim())?;
+        }
+        self.input = map;
+        Ok(())
     }
 
     /// Hidden-layer activation.
@@ -140,7 +164,10 @@ impl Mlp {
         if self.params.iter().any(|p| !p.is_finite()) {
             return Err(Error::NonFinite { what: "network parameters".into() });
         }
-        Ok(())
+        match &self.input {
+            Some(m) => m.validate(self.input_dim()),
+            None => Ok(()),
+        }
     }
 
     fn num_layers(&self) -> usize {
@@ -169,7 +196,8 @@ impl Mlp {
     /// A tape for batches of up to `capacity` rows.
     pub fn new_tape<T: NetScalar>(&self, capacity: usize) -> MlpTape<T> {
         let hidden = self.sizes[1..self.sizes.len() - 1].iter().map(|&w| vec![T::default(); capacity * w]).collect();
-        MlpTape { capacity, rows: 0, hidden, output: vec![T::default(); capacity * self.output_dim()] }
+        let input = if self.input.is_some() { vec![T::default(); capacity * self.input_dim()] } else { Vec::new() };
+        MlpTape { capacity, rows: 0, input, hidden, output: vec![T::default(); capacity * self.output_dim()] }
     }
 
     /// Reverse-pass scratch for batches of up to `capacity` rows.
@@ -203,6 +231,18 @@ impl Mlp {
         assert_eq!(x.ncols(), self.input_dim(), "input width");
         assert!(rows <= tape.capacity, "batch larger than tape capacity");
         tape.rows = rows;
+        let x = match &self.input {
+            None => x,
+            Some(map) => {
+                let mapped = &mut tape.input[..rows * self.input_dim()];
+                for (j, col) in mapped.chunks_exact_mut(rows).enumerate() {
+                    for (i, v) in col.iter_mut().enumerate() {
+                        *v = T::from_f64(map.apply(j, x[(i, j)].to_f64()));
+                    }
+                }
+                MatRef::from_column_major_slice(&tape.input[..rows * self.input_dim()], rows, self.input_dim())
+            }
+        };
         let last = self.num_layers() - 1;
         for l in 0..=last {
             let layer = self.layer(l);
@@ -272,6 +312,10 @@ impl Mlp {
             assert_eq!(g.len(), self.num_params(), "gradient size");
         }
         let mut d_x = d_x;
+        let x = match &self.input {
+            None => x,
+            Some(_) => MatRef::from_column_major_slice(&tape.input[..rows * self.input_dim()], rows, self.input_dim()),
+        };
         let last = self.num_layers() - 1;
         scratch.a[..d_out.len()].copy_from_slice(d_out);
         for l in (0..=last).rev() {
@@ -303,6 +347,12 @@ impl Mlp {
                         delta,
                         weight(params, &layer).transpose(),
                     );
+                    if let Some(map) = &self.input {
+                        for (col, s) in dx.chunks_exact_mut(rows).zip(&map.scale) {
+                            let inv = T::from_f64(1.0 / s);
+                            col.iter_mut().for_each(|v| *v *= inv);
+                        }
+                    }
                 }
                 break;
             }
@@ -321,7 +371,14 @@ impl Mlp {
     /// Evaluates one input without faer, for low-latency inference.
     pub fn forward_one(&self, x: &[f64], out: &mut [f64], scratch: &mut MlpOneScratch) {
         let last = self.num_layers() - 1;
-        scratch.a[..x.len()].copy_from_slice(x);
+        match &self.input {
+            None => scratch.a[..x.len()].copy_from_slice(x),
+            Some(map) => {
+                for (j, (a, v)) in scratch.a[..x.len()].iter_mut().zip(x).enumerate() {
+                    *a = map.apply(j, *v);
+                }
+            }
+        }
         for l in 0..=last {
             let layer = self.layer(l);
             let input = &scratch.a[..layer.inputs];

@@ -15,7 +15,9 @@
 //!
 //! which costs one reverse pass instead of the `O(#params)` per step of the
 //! forward-sensitivity form. It also returns the critic's semi-gradient on
-//! the N-step target at `(s_0, a_0)`.
+//! the N-step target at `(s_0, a_0)`, or on the reward-to-go targets
+//! `sum_{t<=k<N} gamma^(k-t) r_k + gamma^(N-t) Q(s_N, a_N)` at every
+//! `stride`-th state along the trajectories ([`CriticStates`]).
 //!
 //! Trajectories are processed in fixed-size chunks in parallel; chunk `c`
 //! of iteration `k` draws its initial states and noise from stream
@@ -31,6 +33,7 @@ use crate::scalar::{NetScalar, Precision};
 use crate::{Error, Result, System};
 use faer::MatRef;
 use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
 
 /// Sizes and constants of a rollout.
 #[derive(Debug, Clone, PartialEq)]
@@ -47,6 +50,39 @@ pub struct RolloutSettings {
     pub eta: f64,
     /// Number type of the actor's batched passes.
     pub precision: Precision,
+    /// Where the critic is fitted.
+    pub critic_states: CriticStates,
+}
+
+/// The states whose bootstrapped targets the critic is fitted to.
+///
+/// The actor's objective reads the critic at `s_N`, the end of the
+/// rollout. Fitted only at the initial states, the critic there is an
+/// extrapolation, and its errors enter the actor's gradient; fitting it
+/// along the trajectories puts `s_N`'s neighbourhood in its data.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum CriticStates {
+    /// `(s_0, a_0)` only, with the N-step target (the CCAC paper).
+    #[default]
+    Initial,
+    /// `(s_t, a_t)` for `t = 0, k, 2k, ... < N`, each with its reward-to-go
+    /// target.
+    Every(usize),
+}
+
+impl CriticStates {
+    /// The stride between fitted states (`N` or more: the initial state only).
+    fn stride(self, horizon: usize) -> usize {
+        match self {
+            CriticStates::Initial => horizon,
+            CriticStates::Every(k) => k,
+        }
+    }
+
+    /// How many states per trajectory are fitted.
+    fn count(self, horizon: usize) -> usize {
+        horizon.div_ceil(self.stride(horizon))
+    }
 }
 
 impl RolloutSettings {
@@ -64,6 +100,9 @@ impl RolloutSettings {
         }
         if !(self.eta > 0.0 && self.eta.is_finite()) {
             return Err(Error::invalid("eta", format!("must be positive, got {}", self.eta)));
+        }
+        if self.critic_states == CriticStates::Every(0) {
+            return Err(Error::invalid("critic_states", "the stride of Every must be at least 1"));
         }
         Ok(())
     }
@@ -210,6 +249,8 @@ struct Workspace<T> {
     critic_tape_n: MlpTape,
     critic_scratch: MlpScratch,
     returns: Vec<f64>,
+    /// Discounted return before each fitted state, `count x cap`.
+    partial: Vec<f64>,
     costs: Vec<f64>,
     safe: Vec<bool>,
     lam: Vec<Vec<f64>>,
@@ -233,7 +274,9 @@ struct Workspace<T> {
 }
 
 impl<T: NetScalar> Workspace<T> {
-    fn new<S: System>(system: &S, actor: &Actor, critic: &Critic, cap: usize, horizon: usize) -> Self {
+    fn new<S: System>(system: &S, actor: &Actor, critic: &Critic, cap: usize, settings: &RolloutSettings) -> Self {
+        let horizon = settings.horizon;
+        let fitted = cap * settings.critic_states.count(horizon);
         let (n, m, q) = (system.state_dim(), system.action_dim(), system.noise_dim());
         Self {
             cap,
@@ -247,12 +290,13 @@ impl<T: NetScalar> Workspace<T> {
             params_t: Vec::with_capacity(actor.net.num_params()),
             tapes: (0..=horizon).map(|_| actor.net.new_tape(cap)).collect(),
             actor_scratch: actor.net.new_scratch(cap),
-            critic_in0: vec![0.0; cap * (n + m)],
+            critic_in0: vec![0.0; fitted * (n + m)],
             critic_in_n: vec![0.0; cap * (n + m)],
-            critic_tape0: critic.net.new_tape(cap),
+            critic_tape0: critic.net.new_tape(fitted),
             critic_tape_n: critic.net.new_tape(cap),
-            critic_scratch: critic.net.new_scratch(cap),
+            critic_scratch: critic.net.new_scratch(fitted),
             returns: vec![0.0; cap],
+            partial: vec![0.0; fitted],
             costs: vec![0.0; cap],
             safe: vec![true; cap],
             lam: vec![vec![0.0; cap * n]; 2],
@@ -260,7 +304,7 @@ impl<T: NetScalar> Workspace<T> {
             g_t: vec![T::default(); cap * m],
             dx: vec![T::default(); cap * n],
             dq: vec![0.0; cap * (n + m)],
-            dout: vec![0.0; cap],
+            dout: vec![0.0; fitted],
             jac: JacobianWorkspace::new(system),
             s: vec![0.0; n],
             a: vec![0.0; m],
@@ -379,7 +423,7 @@ impl<S: System> Context<'_, S> {
         if spaces.chunks.is_empty() || spaces.shapes != shapes {
             spaces.chunks = (0..settings.chunks())
                 .into_par_iter()
-                .map(|_| Workspace::new(ctx.system, actor, critic, settings.chunk_size, settings.horizon))
+                .map(|_| Workspace::new(ctx.system, actor, critic, settings.chunk_size, settings))
                 .collect();
             spaces.shapes = shapes;
         }
@@ -458,7 +502,6 @@ impl<S: System> Context<'_, S> {
         let first = c * st.chunk_size;
         let rows = st.chunk_size.min(st.trajectories - first);
         ws.rows = rows;
-        let inv_m = 1.0 / st.trajectories as f64;
 
         ws.params_t.clear();
         ws.params_t.extend(actor.net.params().iter().map(|&p| T::from_f64(p)));
@@ -480,7 +523,12 @@ impl<S: System> Context<'_, S> {
         ws.returns[..rows].fill(0.0);
         ws.costs[..rows].fill(0.0);
         ws.safe[..rows].fill(true);
+        let stride = st.critic_states.stride(big_n);
         for t in 0..=big_n {
+            if t < big_n && t % stride == 0 {
+                let k = t / stride;
+                ws.partial[k * rows..(k + 1) * rows].copy_from_slice(&ws.returns[..rows]);
+            }
             let discount = st.gamma.powi(t as i32);
             let so = ws.state_block(t);
             let ao = ws.action_block(t);
@@ -507,30 +555,56 @@ impl<S: System> Context<'_, S> {
                 scatter(&mut ws.states[so_next..so_next + rows * n], rows, i, &ws.next);
             }
         }
-        let discount_n = st.gamma.powi(big_n as i32);
+        self.fit_critic(ws, critic, rows);
+    }
 
-        // Critic at (s_0, a_0) and (s_N, a_N).
+    /// The critic at `(s_N, a_N)` and at the fitted states, its targets and
+    /// its semi-gradient: the forward phase's last part.
+    fn fit_critic<T: NetScalar>(&self, ws: &mut Workspace<T>, critic: &Critic, rows: usize) {
+        let st = &self.settings;
+        let (n, m, big_n) = (ws.n, ws.m, st.horizon);
+        let stride = st.critic_states.stride(big_n);
+        let count = st.critic_states.count(big_n);
+        let fitted = rows * count;
         let ao_n = ws.action_block(big_n);
         let so_n = ws.state_block(big_n);
-        concat_columns(&ws.states[..rows * n], &ws.actions[..rows * m], &mut ws.critic_in0[..rows * (n + m)]);
+        for k in 0..count {
+            let (so, ao) = (ws.state_block(k * stride), ws.action_block(k * stride));
+            for j in 0..n + m {
+                let src = if j < n {
+                    &ws.states[so + j * rows..][..rows]
+                } else {
+                    &ws.actions[ao + (j - n) * rows..][..rows]
+                };
+                ws.critic_in0[j * fitted + k * rows..][..rows].copy_from_slice(src);
+            }
+        }
         concat_columns(
             &ws.states[so_n..so_n + rows * n],
             &ws.actions[ao_n..ao_n + rows * m],
             &mut ws.critic_in_n[..rows * (n + m)],
         );
-        let in0 = MatRef::from_column_major_slice(&ws.critic_in0[..rows * (n + m)], rows, n + m);
+        let in0 = MatRef::from_column_major_slice(&ws.critic_in0[..fitted * (n + m)], fitted, n + m);
         let in_n = MatRef::from_column_major_slice(&ws.critic_in_n[..rows * (n + m)], rows, n + m);
         critic.net.forward(in0, &mut ws.critic_tape0);
         critic.net.forward(in_n, &mut ws.critic_tape_n);
 
         let mut reward_sum = 0.0;
         let mut critic_loss_sum = 0.0;
-        for i in 0..rows {
-            let target = ws.returns[i] + discount_n * ws.critic_tape_n.output()[i];
-            let err = ws.critic_tape0.output()[i] - target;
-            reward_sum += target;
-            critic_loss_sum += 0.5 * err * err;
-            ws.dout[i] = err * inv_m;
+        let inv_rows = 1.0 / (st.trajectories as f64 * count as f64);
+        for k in 0..count {
+            let t = k * stride;
+            let (to_go, tail) = (st.gamma.powi(t as i32), st.gamma.powi((big_n - t) as i32));
+            for i in 0..rows {
+                let r = k * rows + i;
+                let target = (ws.returns[i] - ws.partial[r]) / to_go + tail * ws.critic_tape_n.output()[i];
+                let err = ws.critic_tape0.output()[r] - target;
+                if k == 0 {
+                    reward_sum += target;
+                }
+                critic_loss_sum += 0.5 * err * err / count as f64;
+                ws.dout[r] = err * inv_rows;
+            }
         }
         ws.reward_sum = reward_sum;
         ws.critic_loss_sum = critic_loss_sum;
@@ -538,7 +612,7 @@ impl<S: System> Context<'_, S> {
         critic.net.backward(
             in0,
             &ws.critic_tape0,
-            &ws.dout[..rows],
+            &ws.dout[..fitted],
             Some(&mut ws.critic_grad),
             None,
             &mut ws.critic_scratch,

@@ -33,6 +33,18 @@ pub fn wilson_interval(successes: u64, trials: u64, z: f64) -> Interval {
     Interval { low: (center - half).max(0.0), high: (center + half).min(1.0) }
 }
 
+/// The mean of `x` and the half-width `z * sd / sqrt(len)` of its normal
+/// interval (use [`Z_95`] for 95%); the half-width is NaN below two values.
+pub fn mean_half_width(x: &[f64], z: f64) -> (f64, f64) {
+    let n = x.len() as f64;
+    let mean = x.iter().sum::<f64>() / n;
+    if x.len() < 2 {
+        return (mean, f64::NAN);
+    }
+    let var = x.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    (mean, z * (var / n).sqrt())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -61,7 +61,15 @@ fn setup(seed: u64, activation: Activation) -> (Wobbly, InitialDistribution, Act
 }
 
 fn settings() -> RolloutSettings {
-    RolloutSettings { trajectories: 13, horizon: 15, chunk_size: 4, gamma: 0.95, eta: 3.0, precision: Precision::F64 }
+    RolloutSettings {
+        trajectories: 13,
+        horizon: 15,
+        chunk_size: 4,
+        gamma: 0.95,
+        eta: 3.0,
+        precision: Precision::F64,
+        critic_states: Default::default(),
+    }
 }
 
 fn objectives(sys: &Wobbly, init: &InitialDistribution, actor: &Actor, critic: &Critic) -> (f64, f64) {

@@ -1,0 +1,178 @@
+//! CCAC-PI: CCAC with the changes that make it land on its target and earn
+//! more on plants nobody tuned it for, as one preset.
+//!
+//! It is the paper's trainer ([`crate::ccac::Ccac`]) with four settings
+//! changed, each for a measured reason (`docs/ccac.md`):
+//!
+//! - **standardised inputs** ([`InputScaling::Standardized`]): the actor and
+//!   the critic see the state shifted and scaled by the initial
+//!   distribution, so no direction of the state is a small difference of
+//!   large raw numbers;
+//! - **a PI multiplier** ([`PenaltyRule::Lagrangian`]) in place of the
+//!   proportional weight with a dead band, aiming a tenth of delta inside
+//!   the threshold;
+//! - **unit-norm weighting** ([`Weighting::Unit`]), which makes the
+//!   balancing multiplier O(1) on any plant, so one set of gains fits all;
+//! - **the critic fitted along the trajectories**
+//!   ([`CriticStates::Every`]), so that its value at `s_N`, which the
+//!   actor's objective reads, is fitted rather than extrapolated.
+//!
+//! Every other setting defaults to the paper's, and every field can still
+//! be set. An experiment file needs only `CcacPi((delta: 0.1))`.
+
+use crate::ccac::CcacConfig;
+use crate::executor::StopRule;
+use crate::lagrangian::PiLagrangian;
+use crate::network::{InputScaling, NetworkConfig};
+use crate::penalty::{PenaltyRule, Weighting};
+use ccrl_core::rollout::CriticStates;
+use ccrl_core::scalar::Precision;
+use ccrl_core::schedule::Schedule;
+use serde::{Deserialize, Serialize};
+
+/// The CCAC-PI preset as an experiment file gives it: `delta` and any
+/// settings that differ from the defaults.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CcacPiConfig {
+    /// Allowed failure probability.
+    pub delta: f64,
+    /// Trajectories per iteration (default 8192).
+    #[serde(default = "defaults::trajectories")]
+    pub trajectories: usize,
+    /// Rollout length and constraint horizon (default 80).
+    #[serde(default = "defaults::horizon")]
+    pub horizon: usize,
+    /// Trajectories per parallel chunk (default 256).
+    #[serde(default = "defaults::chunk_size")]
+    pub chunk_size: usize,
+    /// Discount factor (default 0.98).
+    #[serde(default = "defaults::gamma")]
+    pub gamma: f64,
+    /// Sigmoid sharpness of the smoothed cost (default 10).
+    #[serde(default = "defaults::eta")]
+    pub eta: f64,
+    /// Number type of the actor's batched passes (default `F32`).
+    #[serde(default = "defaults::precision")]
+    pub precision: Precision,
+    /// The multiplier's gains and aim.
+    #[serde(default)]
+    pub multiplier: PiLagrangian,
+    /// Actor hidden layers (default 2 x 64 ReLU).
+    #[serde(default)]
+    pub actor: NetworkConfig,
+    /// Critic hidden layers (default 2 x 64 ReLU).
+    #[serde(default)]
+    pub critic: NetworkConfig,
+    /// Stride of the critic's fitted states (default 8).
+    #[serde(default = "defaults::critic_stride")]
+    pub critic_stride: usize,
+    /// Actor learning rate (default 3.6e-4 decaying to 2e-5 over 1000).
+    #[serde(default = "defaults::actor_lr")]
+    pub actor_lr: Schedule,
+    /// Critic learning rate (default 2e-4).
+    #[serde(default = "defaults::critic_lr")]
+    pub critic_lr: Schedule,
+    /// When to stop (default 1000 iterations).
+    #[serde(default = "defaults::stop")]
+    pub stop: StopRule,
+}
+
+mod defaults {
+    use super::*;
+
+    pub fn trajectories() -> usize {
+        8192
+    }
+    pub fn horizon() -> usize {
+        80
+    }
+    pub fn chunk_size() -> usize {
+        256
+    }
+    pub fn gamma() -> f64 {
+        0.98
+    }
+    pub fn eta() -> f64 {
+        10.0
+    }
+    pub fn precision() -> Precision {
+        Precision::F32
+    }
+    pub fn critic_stride() -> usize {
+        8
+    }
+    pub fn actor_lr() -> Schedule {
+        Schedule::Exponential { start: 3.6e-4, end: 2e-5, iterations: 1000 }
+    }
+    pub fn critic_lr() -> Schedule {
+        Schedule::Constant(2e-4)
+    }
+    pub fn stop() -> StopRule {
+        StopRule::iterations(1000)
+    }
+}
+
+impl CcacPiConfig {
+    /// The preset with `delta` and every other setting at its default.
+    pub fn new(delta: f64) -> Self {
+        Self {
+            delta,
+            trajectories: defaults::trajectories(),
+            horizon: defaults::horizon(),
+            chunk_size: defaults::chunk_size(),
+            gamma: defaults::gamma(),
+            eta: defaults::eta(),
+            precision: defaults::precision(),
+            multiplier: PiLagrangian::default(),
+            actor: NetworkConfig::default(),
+            critic: NetworkConfig::default(),
+            critic_stride: defaults::critic_stride(),
+            actor_lr: defaults::actor_lr(),
+            critic_lr: defaults::critic_lr(),
+            stop: defaults::stop(),
+        }
+    }
+}
+
+impl From<CcacPiConfig> for CcacConfig {
+    /// The full CCAC configuration the preset stands for.
+    fn from(p: CcacPiConfig) -> Self {
+        CcacConfig {
+            delta: p.delta,
+            trajectories: p.trajectories,
+            horizon: p.horizon,
+            chunk_size: p.chunk_size,
+            gamma: p.gamma,
+            eta: p.eta,
+            precision: p.precision,
+            penalty: PenaltyRule::Lagrangian(p.multiplier),
+            weighting: Weighting::Unit,
+            actor: p.actor,
+            critic: p.critic,
+            inputs: InputScaling::Standardized,
+            critic_states: CriticStates::Every(p.critic_stride),
+            actor_lr: p.actor_lr,
+            critic_lr: p.critic_lr,
+            stop: p.stop,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_file_needs_only_delta() {
+        let p: CcacPiConfig = ron::from_str("(delta: 0.1)").unwrap();
+        assert_eq!(p, CcacPiConfig::new(0.1));
+        let full = CcacConfig::from(p);
+        assert_eq!(full.penalty.method_name(), "CCAC-PI");
+        assert_eq!(full.critic_states, CriticStates::Every(8));
+        full.validate("algorithm").unwrap();
+        let p: CcacPiConfig = ron::from_str("(delta: 0.01, horizon: 40, critic_stride: 4)").unwrap();
+        assert_eq!((p.horizon, p.critic_stride, p.trajectories), (40, 4, 8192));
+        assert!(ron::from_str::<CcacPiConfig>("(delta: 0.1, weighting: Raw)").is_err());
+    }
+}
