@@ -27,6 +27,7 @@ use crate::trainer::Trainer;
 use crate::{Error, Result};
 use ccrl_core::adam::Adam;
 use ccrl_core::initial::InitialDistribution;
+use ccrl_core::input_map::InputMap;
 use ccrl_core::policy::{Actor, Critic};
 use ccrl_core::rng::{stream, Purpose};
 use ccrl_core::rollout::{ActorGradient, CriticStates, GradientRequest, Rollout, RolloutSettings};
@@ -174,7 +175,32 @@ impl<'a, S: System> Ccac<'a, S> {
         critic_net.set_input_map(config.inputs.state_action_map(initial, system.action_bounds()))?;
         let actor = Actor::new(actor_net, system.action_bounds().clone())?;
         let critic = Critic::new(critic_net, n, m)?;
-        Self::from_parts(system, initial, config, seed, actor, critic)
+        let scaled = config.inputs == InputScaling::Standardized;
+        let mut trainer = Self::from_parts(system, initial, config, seed, actor, critic)?;
+        if scaled {
+            trainer.standardize_critic_output()?;
+        }
+        Ok(trainer)
+    }
+
+    /// Gives the critic an output map from the returns of the first
+    /// iteration's rollout (its trajectories and noise; nothing is
+    /// trained), so that it predicts values in units of their spread. A
+    /// value of `R / (1 - gamma^N)`, `R` the N-step return, is what a
+    /// stationary policy's returns add up to.
+    fn standardize_critic_output(&mut self) -> Result<()> {
+        let out = self.rollout.run(&self.actor, &self.critic, self.seed, 0, GradientRequest::None)?;
+        let settings = self.rollout.settings();
+        // Capped at ten horizons: undiscounted values have no stationary sum.
+        let tail = (1.0 / (1.0 - settings.gamma.powi(settings.horizon as i32))).min(10.0);
+        let k = out.returns.len() as f64;
+        let mean = out.returns.iter().sum::<f64>() / k;
+        let std = (out.returns.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / k).sqrt();
+        let spread = std.max(1e-3 * mean.abs());
+        let scale = if spread > 0.0 && spread.is_finite() { spread * tail } else { 1.0 };
+        check_finite(0, "initial returns", &[mean * tail, scale])?;
+        self.critic.net.set_output_map(Some(InputMap::new(vec![mean * tail], vec![scale], 1)?))?;
+        Ok(())
     }
 
     /// A trainer starting from given networks.

@@ -6,7 +6,10 @@
 //! gradient with respect to the weights (accumulated) and to the inputs.
 //!
 //! An optional fixed [`InputMap`] standardises the inputs before the first
-//! layer; the input gradient is taken with respect to the raw inputs.
+//! layer; the input gradient is taken with respect to the raw inputs. An
+//! optional output map does the reverse at the end: the last layer computes
+//! a standardised value `z` and the network returns `shift + scale z`, so a
+//! value of size 100 needs no weights of that size.
 //!
 //! Parameters live in one flat vector so that optimisers, checkpoints and
 //! finite-difference checks see a plain `&[f64]`; layer `l` holds its weight
@@ -30,6 +33,10 @@ pub struct Mlp {
     /// Fixed map applied to the inputs first; absent in the paper's networks.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     input: Option<InputMap>,
+    /// Fixed map the outputs are restored by (`shift + scale z`); absent in
+    /// the paper's networks.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    output: Option<InputMap>,
 }
 
 /// The hidden activations of one batch, kept for the reverse pass, in the
@@ -88,7 +95,7 @@ impl Mlp {
         if let Some(i) = sizes.iter().position(|&s| s == 0) {
             return Err(Error::invalid(format!("network sizes[{i}]"), "layer sizes must be positive"));
         }
-        let mut net = Self { sizes: sizes.to_vec(), activation, params: Vec::new(), input: None };
+        let mut net = Self { sizes: sizes.to_vec(), activation, params: Vec::new(), input: None, output: None };
         let total = (0..net.num_layers()).map(|l| net.layer(l)).map(|l| l.inputs * l.outputs + l.outputs).sum();
         net.params = vec![0.0; total];
         for l in 0..net.num_layers() {
@@ -119,6 +126,20 @@ impl Mlp {
             m.validate(self.input_dim())?;
         }
         self.input = map;
+        Ok(())
+    }
+
+    /// The fixed map the outputs are restored by, if any.
+    pub fn output_map(&self) -> Option<&InputMap> {
+        self.output.as_ref()
+    }
+
+    /// Sets (or removes) the output map: outputs become `shift + scale z`.
+    pub fn set_output_map(&mut self, map: Option<InputMap>) -> Result<()> {
+        if let Some(m) = &map {
+            m.validate(self.output_dim())?;
+        }
+        self.output = map;
         Ok(())
     }
 
@@ -164,8 +185,11 @@ impl Mlp {
         if self.params.iter().any(|p| !p.is_finite()) {
             return Err(Error::NonFinite { what: "network parameters".into() });
         }
-        match &self.input {
-            Some(m) => m.validate(self.input_dim()),
+        if let Some(m) = &self.input {
+            m.validate(self.input_dim())?;
+        }
+        match &self.output {
+            Some(m) => m.validate(self.output_dim()),
             None => Ok(()),
         }
     }
@@ -261,9 +285,15 @@ impl Mlp {
                 weight(params, &layer),
             );
             let bias = &params[layer.bias..layer.bias + layer.outputs];
-            for (col, &b) in out.chunks_exact_mut(rows).zip(bias) {
+            for (j, (col, &b)) in out.chunks_exact_mut(rows).zip(bias).enumerate() {
                 if l == last {
-                    col.iter_mut().for_each(|v| *v += b);
+                    match &self.output {
+                        None => col.iter_mut().for_each(|v| *v += b),
+                        Some(map) => {
+                            let (shift, scale) = (T::from_f64(map.shift[j]), T::from_f64(map.scale[j]));
+                            col.iter_mut().for_each(|v| *v = shift + scale * (*v + b));
+                        }
+                    }
                 } else {
                     bias_activate(col, b, self.activation);
                 }
@@ -318,6 +348,12 @@ impl Mlp {
         };
         let last = self.num_layers() - 1;
         scratch.a[..d_out.len()].copy_from_slice(d_out);
+        if let Some(map) = &self.output {
+            for (col, s) in scratch.a[..d_out.len()].chunks_exact_mut(rows).zip(&map.scale) {
+                let scale = T::from_f64(*s);
+                col.iter_mut().for_each(|v| *v *= scale);
+            }
+        }
         for l in (0..=last).rev() {
             let layer = self.layer(l);
             let delta = MatRef::from_column_major_slice(&scratch.a[..rows * layer.outputs], rows, layer.outputs);
@@ -390,6 +426,11 @@ impl Mlp {
                 *o = if l == last { z } else { self.activation.apply(z) };
             }
             std::mem::swap(&mut scratch.a, &mut scratch.b);
+        }
+        if let Some(map) = &self.output {
+            for (j, o) in out.iter_mut().enumerate() {
+                *o = map.shift[j] + map.scale[j] * *o;
+            }
         }
     }
 }

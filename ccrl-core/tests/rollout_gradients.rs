@@ -5,6 +5,7 @@
 use ccrl_core::activation::Activation;
 use ccrl_core::bounds::ActionBounds;
 use ccrl_core::initial::InitialDistribution;
+use ccrl_core::input_map::InputMap;
 use ccrl_core::mlp::Mlp;
 use ccrl_core::noise::standard_normal;
 use ccrl_core::policy::{Actor, Critic};
@@ -78,9 +79,31 @@ fn objectives(sys: &Wobbly, init: &InitialDistribution, actor: &Actor, critic: &
     (out.reward_objective, out.constraint_objective)
 }
 
+/// Both networks behind fixed input maps (standardised inputs).
+fn mapped(seed: u64, activation: Activation) -> (Wobbly, InitialDistribution, Actor, Critic) {
+    let (sys, init, mut actor, mut critic) = setup(seed, activation);
+    let mut rng = stream(seed, Purpose::Other, 2, 0);
+    let mut map = |dim: usize| {
+        let shift = (0..dim).map(|_| rng.random::<f64>() - 0.5).collect();
+        let scale = (0..dim).map(|_| 0.2 + rng.random::<f64>()).collect();
+        Some(InputMap::new(shift, scale, dim).unwrap())
+    };
+    actor.net.set_input_map(map(2)).unwrap();
+    critic.net.set_input_map(map(3)).unwrap();
+    (sys, init, actor, critic)
+}
+
 fn check(seed: u64, activation: Activation, tol: f64) {
+    check_networks(setup(seed, activation), seed, activation, tol);
+}
+
+fn check_networks(
+    (sys, init, actor, critic): (Wobbly, InitialDistribution, Actor, Critic),
+    seed: u64,
+    activation: Activation,
+    tol: f64,
+) {
     let kinks = activation == Activation::Relu;
-    let (sys, init, actor, critic) = setup(seed, activation);
     let mut rollout = Rollout::new(&sys, &init, settings()).unwrap();
     let out = rollout.run(&actor, &critic, 11, 4, GradientRequest::Separate).unwrap();
     let ActorGradient::Separate { reward, constraint } = out.actor_gradient else {
@@ -140,6 +163,13 @@ proptest! {
     #[test]
     fn rollout_gradients_match_finite_differences_relu(seed in any::<u64>()) {
         check(seed, Activation::Relu, 1e-6);
+    }
+
+    /// Standardised inputs: the input map enters `dpi/ds` and the critic's
+    /// `dQ/ds`; the gradients still match.
+    #[test]
+    fn rollout_gradients_with_input_maps_match_finite_differences(seed in any::<u64>()) {
+        check_networks(mapped(seed, Activation::Tanh), seed, Activation::Tanh, 1e-6);
     }
 }
 

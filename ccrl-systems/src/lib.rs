@@ -8,6 +8,8 @@
 //!   and a chance constraint on the angle.
 //! - [`linear::LinearGaussian`]: any linear Gaussian plant, its matrices
 //!   given in the experiment file.
+//! - [`two_tanks::TwoTanks`]: two cascaded tanks with Torricelli outflow and
+//!   an overflow limit on the lower one (nonlinear).
 //!
 //! [`registry::SystemSpec`] names every plant so that an experiment file can
 //! pick one with its parameters; [`registry::AnySystem`] is the built plant.
@@ -17,9 +19,11 @@ pub mod car_following_drag;
 pub mod linear;
 pub mod pendulum;
 pub mod registry;
+pub mod two_tanks;
 
 pub use car_following::CarFollowing;
 pub use car_following_drag::CarFollowingDrag;
 pub use linear::LinearGaussian;
 pub use pendulum::Pendulum;
 pub use registry::{AnySystem, SystemSpec};
+pub use two_tanks::TwoTanks;

@@ -4,6 +4,7 @@ use crate::car_following::{CarFollowing, CarFollowingParams};
 use crate::car_following_drag::{CarFollowingDrag, CarFollowingDragParams};
 use crate::linear::{LinearGaussian, LinearGaussianParams};
 use crate::pendulum::{Pendulum, PendulumParams};
+use crate::two_tanks::{TwoTanks, TwoTanksParams};
 use ccrl_core::bounds::ActionBounds;
 use ccrl_core::{Real, Result, System};
 use rand::Rng;
@@ -20,6 +21,8 @@ pub enum SystemSpec {
     Pendulum(#[serde(default)] PendulumParams),
     /// [`LinearGaussian`], all matrices given in the file.
     LinearGaussian(LinearGaussianParams),
+    /// [`TwoTanks`]: cascaded tanks with Torricelli outflow.
+    TwoTanks(#[serde(default)] TwoTanksParams),
 }
 
 impl SystemSpec {
@@ -30,6 +33,7 @@ impl SystemSpec {
             SystemSpec::CarFollowingDrag(_) => "CarFollowingDrag",
             SystemSpec::Pendulum(_) => "Pendulum",
             SystemSpec::LinearGaussian(_) => "LinearGaussian",
+            SystemSpec::TwoTanks(_) => "TwoTanks",
         }
     }
 
@@ -40,6 +44,7 @@ impl SystemSpec {
             SystemSpec::CarFollowingDrag(p) => AnySystem::CarFollowingDrag(CarFollowingDrag::new(p.clone())?),
             SystemSpec::Pendulum(p) => AnySystem::Pendulum(Pendulum::new(p.clone())?),
             SystemSpec::LinearGaussian(p) => AnySystem::LinearGaussian(LinearGaussian::new(p)?),
+            SystemSpec::TwoTanks(p) => AnySystem::TwoTanks(TwoTanks::new(p.clone())?),
         })
     }
 }
@@ -56,6 +61,8 @@ pub enum AnySystem {
     Pendulum(Pendulum),
     /// A linear Gaussian plant from the experiment file.
     LinearGaussian(LinearGaussian),
+    /// The two tanks.
+    TwoTanks(TwoTanks),
 }
 
 macro_rules! forward {
@@ -65,6 +72,7 @@ macro_rules! forward {
             AnySystem::CarFollowingDrag($s) => $e,
             AnySystem::Pendulum($s) => $e,
             AnySystem::LinearGaussian($s) => $e,
+            AnySystem::TwoTanks($s) => $e,
         }
     };
 }
