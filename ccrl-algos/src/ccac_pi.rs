@@ -1,7 +1,7 @@
 //! CCAC-PI: CCAC with the changes that make it land on its target and earn
 //! more on plants nobody tuned it for, as one preset.
 //!
-//! It is the paper's trainer ([`crate::ccac::Ccac`]) with four settings
+//! It is the paper's trainer ([`crate::ccac::Ccac`]) with five settings
 //! changed, each for a measured reason (`docs/ccac.md`):
 //!
 //! - **standardised inputs** ([`InputScaling::Standardized`]): the actor and
@@ -15,7 +15,11 @@
 //!   balancing multiplier O(1) on any plant, so one set of gains fits all;
 //! - **the critic fitted along the trajectories**
 //!   ([`CriticStates::Every`]), so that its value at `s_N`, which the
-//!   actor's objective reads, is fitted rather than extrapolated.
+//!   actor's objective reads, is fitted rather than extrapolated;
+//! - **a larger actor learning rate** (1e-3 decaying to 5e-5): Adam moves
+//!   each weight by about the learning rate per step, so the paper's
+//!   schedule lets a weight travel only about 0.1 in 1000 iterations, too
+//!   little for the stiff feedback a tight chance constraint needs.
 //!
 //! Every other setting defaults to the paper's, and every field can still
 //! be set. An experiment file needs only `CcacPi((delta: 0.1))`.
@@ -67,7 +71,7 @@ pub struct CcacPiConfig {
     /// Stride of the critic's fitted states (default 8).
     #[serde(default = "defaults::critic_stride")]
     pub critic_stride: usize,
-    /// Actor learning rate (default 3.6e-4 decaying to 2e-5 over 1000).
+    /// Actor learning rate (default 1e-3 decaying to 5e-5 over 1000).
     #[serde(default = "defaults::actor_lr")]
     pub actor_lr: Schedule,
     /// Critic learning rate (default 2e-4).
@@ -103,7 +107,7 @@ mod defaults {
         8
     }
     pub fn actor_lr() -> Schedule {
-        Schedule::Exponential { start: 3.6e-4, end: 2e-5, iterations: 1000 }
+        Schedule::Exponential { start: 1e-3, end: 5e-5, iterations: 1000 }
     }
     pub fn critic_lr() -> Schedule {
         Schedule::Constant(2e-4)

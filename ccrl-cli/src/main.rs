@@ -80,7 +80,8 @@ enum Command {
         #[arg(long, default_value_t = 20)]
         trajectories: usize,
     },
-    /// Re-evaluate the policy saved in a run folder and print the summary.
+    /// Re-evaluate the policy saved in a run folder and print the summary
+    /// (and, at the experiment's own sample size, rewrite outcomes.csv).
     Eval {
         /// A folder written by `run`.
         dir: PathBuf,

@@ -194,7 +194,8 @@ fn finish<T: Saveable>(
     Ok(())
 }
 
-/// `ccrl-cli eval`.
+/// `ccrl-cli eval`: re-evaluates the run in `dir` and prints the summary;
+/// with the experiment's own sample size it also rewrites `outcomes.csv`.
 pub fn eval(dir: &Path, trajectories: Option<usize>) -> Result<()> {
     let config = ExperimentConfig::load(&dir.join(EXPERIMENT_FILE)).map_err(InputError)?;
     let controller = Controller::load(dir, &config)?;
@@ -202,7 +203,13 @@ pub fn eval(dir: &Path, trajectories: Option<usize>) -> Result<()> {
     let previous: Option<Summary> =
         std::fs::read_to_string(dir.join(SUMMARY_FILE)).ok().and_then(|t| serde_json::from_str(&t).ok());
     let (reason, wall) = previous.map(|s| (s.stop_reason, s.wall_seconds)).unwrap_or(("unknown".into(), 0.0));
-    let (summary, _) = evaluate(&config, &controller, &records, &reason, wall, trajectories)?;
+    let (summary, samples) = evaluate(&config, &controller, &records, &reason, wall, trajectories)?;
+    // The experiment's own sample (no --trajectories) is the run's: keep its
+    // trajectories for `report`, which a run made before outcomes.csv
+    // existed lacks.
+    if trajectories.is_none() {
+        write_outcomes(&config, dir, &samples)?;
+    }
     println!("{}", serde_json::to_string_pretty(&summary)?);
     Ok(())
 }

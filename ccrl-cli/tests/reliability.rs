@@ -35,6 +35,23 @@ const EXPERIMENT: &str = r#"(
     checkpoint_every: 7,
 )"#;
 
+/// The same run with CCAC-PI, whose multiplier and standardised networks
+/// must survive a checkpoint too.
+const PRESET: &str = r#"(
+    name: "resumable_pi",
+    seed: 3,
+    system: CarFollowing(()),
+    initial: UniformBox(low: [4.0, 5.0, 5.0], high: [6.0, 7.0, 7.0]),
+    algorithm: CcacPi((
+        delta: 0.1, trajectories: 512, horizon: 30, chunk_size: 64, critic_stride: 5,
+        actor: (hidden: [32, 32], activation: Relu), critic: (hidden: [32, 32], activation: Relu),
+        actor_lr: Exponential(start: 1e-3, end: 1e-4, iterations: 400),
+        stop: (max_iterations: 400),
+    )),
+    evaluation: (trajectories: 2000, reward_steps: 100, reward_trajectories: 500, chunk_size: 250),
+    checkpoint_every: 7,
+)"#;
+
 /// metrics.csv without the wall-clock column, which measures time and so
 /// cannot repeat.
 fn metrics_without_time(dir: &Path) -> Vec<String> {
@@ -65,9 +82,25 @@ fn run_to_end(exp: &Path, out: &Path, threads: &str) {
 
 #[test]
 fn killed_and_resumed_run_matches_an_uninterrupted_one_and_threads_do_not_matter() {
-    let dir = temp_dir("resume");
+    let whole = check_resume(EXPERIMENT, "resume");
+    let _ = std::fs::remove_dir_all(whole.parent().unwrap());
+}
+
+#[test]
+fn a_killed_and_resumed_ccac_pi_run_matches_an_uninterrupted_one() {
+    let whole = check_resume(PRESET, "resume-pi");
+    // The multiplier moved, so the resumed run had to restore it.
+    let metrics = std::fs::read_to_string(whole.join("metrics.csv")).unwrap();
+    assert!(metrics.lines().skip(1).any(|l| l.split(',').nth(5).unwrap().parse::<f64>().unwrap() > 0.0));
+    let _ = std::fs::remove_dir_all(whole.parent().unwrap());
+}
+
+/// Runs `experiment` whole on two and on one thread, and killed then
+/// resumed; all three must agree. Returns the whole run's folder.
+fn check_resume(experiment: &str, tag: &str) -> std::path::PathBuf {
+    let dir = temp_dir(tag);
     let exp = dir.join("resumable.ron");
-    std::fs::write(&exp, EXPERIMENT).unwrap();
+    std::fs::write(&exp, experiment).unwrap();
 
     let whole = dir.join("whole");
     run_to_end(&exp, &whole, "2");
@@ -116,7 +149,7 @@ fn killed_and_resumed_run_matches_an_uninterrupted_one_and_threads_do_not_matter
         std::fs::read(broken.join("policy.json")).unwrap(),
         "resumed policy differs"
     );
-    let _ = std::fs::remove_dir_all(&dir);
+    whole
 }
 
 #[test]
