@@ -77,6 +77,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         actor: NetworkConfig { hidden: vec![32, 32], activation: Activation::Relu },
         critic: NetworkConfig { hidden: vec![32, 32], activation: Activation::Relu },
         inputs: InputScaling::Raw,
+        critic_output: InputScaling::Raw,
         critic_states: Default::default(),
         actor_lr: Schedule::Exponential { start: 1e-3, end: 1e-4, iterations: 300 },
         critic_lr: Schedule::Constant(1e-3),

@@ -74,6 +74,10 @@ pub struct CcacConfig {
     /// What the networks see: `Raw` (the paper) or `Standardized`.
     #[serde(default)]
     pub inputs: InputScaling,
+    /// The critic's output: `Raw` (the paper) or `Standardized` by the
+    /// first rollout's returns.
+    #[serde(default)]
+    pub critic_output: InputScaling,
     /// Where the critic is fitted: `Initial` (the paper) or `Every(k)`.
     #[serde(default)]
     pub critic_states: CriticStates,
@@ -175,7 +179,7 @@ impl<'a, S: System> Ccac<'a, S> {
         critic_net.set_input_map(config.inputs.state_action_map(initial, system.action_bounds()))?;
         let actor = Actor::new(actor_net, system.action_bounds().clone())?;
         let critic = Critic::new(critic_net, n, m)?;
-        let scaled = config.inputs == InputScaling::Standardized;
+        let scaled = config.critic_output == InputScaling::Standardized;
         let mut trainer = Self::from_parts(system, initial, config, seed, actor, critic)?;
         if scaled {
             trainer.standardize_critic_output()?;
@@ -255,6 +259,9 @@ impl<'a, S: System> Ccac<'a, S> {
                 "checkpoint",
                 "its networks' input scaling differs from the experiment's `inputs`",
             ));
+        }
+        if critic.net.output_map().is_some() != (config.critic_output != InputScaling::Raw) {
+            return Err(Error::config("checkpoint", "its critic's output scaling differs from `critic_output`"));
         }
         if actor.bounds != *system.action_bounds() {
             return Err(Error::config("checkpoint", "its action bounds differ from the system's"));

@@ -155,6 +155,7 @@ impl From<CcacPiConfig> for CcacConfig {
             actor: p.actor,
             critic: p.critic,
             inputs: InputScaling::Standardized,
+            critic_output: InputScaling::Standardized,
             critic_states: CriticStates::Every(p.critic_stride),
             actor_lr: p.actor_lr,
             critic_lr: p.critic_lr,

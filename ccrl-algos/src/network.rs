@@ -47,7 +47,7 @@ impl NetworkConfig {
 }
 
 /// What the actor and the critic see of the state (and the critic of the
-/// action).
+/// action), or how the critic's output is scaled.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub enum InputScaling {
     /// The raw values, as in the paper.
@@ -55,7 +55,8 @@ pub enum InputScaling {
     Raw,
     /// Standardised by a fixed [`InputMap`]: states by the mean and spread
     /// of the initial distribution, actions (critic) by the centre and
-    /// spread of the action box.
+    /// spread of the action box; the critic's output by the first rollout's
+    /// returns.
     Standardized,
 }
 
