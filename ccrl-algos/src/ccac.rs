@@ -189,21 +189,11 @@ impl<'a, S: System> Ccac<'a, S> {
 
     /// Gives the critic an output map from the returns of the first
     /// iteration's rollout (its trajectories and noise; nothing is
-    /// trained), so that it predicts values in units of their spread. A
-    /// value of `R / (1 - gamma^N)`, `R` the N-step return, is what a
-    /// stationary policy's returns add up to.
+    /// trained), so that it predicts values in units of their spread.
     fn standardize_critic_output(&mut self) -> Result<()> {
         let out = self.rollout.run(&self.actor, &self.critic, self.seed, 0, GradientRequest::None)?;
-        let settings = self.rollout.settings();
-        // Capped at ten horizons: undiscounted values have no stationary sum.
-        let tail = (1.0 / (1.0 - settings.gamma.powi(settings.horizon as i32))).min(10.0);
-        let k = out.returns.len() as f64;
-        let mean = out.returns.iter().sum::<f64>() / k;
-        let std = (out.returns.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / k).sqrt();
-        let spread = std.max(1e-3 * mean.abs());
-        let scale = if spread > 0.0 && spread.is_finite() { spread * tail } else { 1.0 };
-        check_finite(0, "initial returns", &[mean * tail, scale])?;
-        self.critic.net.set_output_map(Some(InputMap::new(vec![mean * tail], vec![scale], 1)?))?;
+        let map = value_map(&out.returns, self.rollout.settings())?;
+        self.critic.net.set_output_map(Some(map))?;
         Ok(())
     }
 
@@ -391,6 +381,21 @@ impl<S: System> Trainer for Ccac<'_, S> {
             update_size: actor_change.max(critic_change),
         })
     }
+}
+
+/// The critic's output map for N-step returns `returns`: their mean and
+/// spread times `1 / (1 - gamma^N)`, what a stationary policy's returns add
+/// up to (capped at ten horizons: undiscounted values have no stationary
+/// sum). A spread below a thousandth of the mean is raised to that.
+fn value_map(returns: &[f64], settings: &RolloutSettings) -> Result<InputMap> {
+    let tail = (1.0 / (1.0 - settings.gamma.powi(settings.horizon as i32))).min(10.0);
+    let k = returns.len() as f64;
+    let mean = returns.iter().sum::<f64>() / k;
+    let std = (returns.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / k).sqrt();
+    let spread = std.max(1e-3 * mean.abs());
+    let scale = if spread > 0.0 { spread * tail } else { 1.0 };
+    check_finite(0, "initial N-step returns", &[mean * tail, scale])?;
+    Ok(InputMap::new(vec![mean * tail], vec![scale], 1)?)
 }
 
 /// Applies `apply` to `params` and returns the relative size of the change.

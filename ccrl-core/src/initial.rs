@@ -137,6 +137,18 @@ mod tests {
     }
 
     #[test]
+    fn quantiles_and_moments_follow_the_distribution() {
+        let d = InitialDistribution::UniformBox { low: vec![4.0, 1.0], high: vec![7.0, 1.0] };
+        assert_eq!(d.quantile(0, 1.0 / 3.0), Some(5.0));
+        assert_eq!(d.quantile(1, 0.5), None, "no spread, no quantile");
+        let g = InitialDistribution::Gaussian { mean: vec![2.0], std: vec![0.5] };
+        // The upper quartile of N(2, 0.25) is 2 + 0.5 * 0.6745.
+        assert!((g.quantile(0, 0.75).unwrap() - (2.0 + 0.5 * 0.674_489_75)).abs() < 1e-6);
+        assert_eq!(g.moments(), (vec![2.0], vec![0.5]));
+        assert_eq!(InitialDistribution::Fixed { state: vec![3.0] }.quantile(0, 0.5), None);
+    }
+
+    #[test]
     fn validation_names_the_field() {
         let d = InitialDistribution::UniformBox { low: vec![1.0], high: vec![0.0] };
         let msg = d.validate(1).unwrap_err().to_string();

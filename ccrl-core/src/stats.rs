@@ -64,6 +64,15 @@ mod tests {
     }
 
     #[test]
+    fn mean_half_width_is_the_normal_interval() {
+        // Mean 2.5, sample sd sqrt(5/3), n = 4: half-width z sd / 2.
+        let (m, h) = mean_half_width(&[1.0, 2.0, 3.0, 4.0], Z_95);
+        assert_eq!(m, 2.5);
+        assert!((h - Z_95 * (5.0f64 / 3.0).sqrt() / 2.0).abs() < 1e-12);
+        assert!(mean_half_width(&[1.0], Z_95).1.is_nan());
+    }
+
+    #[test]
     fn wilson_contains_the_estimate_and_shrinks_with_n() {
         let small = wilson_interval(90, 100, Z_95);
         let large = wilson_interval(90_000, 100_000, Z_95);
