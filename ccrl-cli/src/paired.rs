@@ -150,11 +150,15 @@ pub fn paired_tables(runs: &[PairedRun<'_>]) -> Result<Option<(String, String)>>
     Ok(Some((md, csv)))
 }
 
+/// (threshold, method, state component) of a per-region row.
+type RegionKey = (u64, String, usize);
+/// `[safe, total]` per third of the component's initial values.
+type Thirds = [[u64; 2]; 3];
+
 /// The per-region table (Markdown) and its CSV, from the runs that have an
 /// `outcomes.csv`.
 pub fn region_tables(runs: &[PairedRun<'_>]) -> Result<Option<(String, String)>> {
-    // (threshold, method, component) -> [safe, total] per third.
-    let mut counts: Vec<((u64, String, usize), [[u64; 2]; 3])> = Vec::new();
+    let mut counts: Vec<(RegionKey, Thirds)> = Vec::new();
     for run in runs {
         let path = run.dir.join(OUTCOMES_FILE);
         if !path.exists() {

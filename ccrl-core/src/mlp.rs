@@ -32,11 +32,11 @@ pub struct Mlp {
     params: Vec<f64>,
     /// Fixed map applied to the inputs first; absent in the paper's networks.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    input: Option<InputMap>,
+    input: Option<Box<InputMap>>,
     /// Fixed map the outputs are restored by (`shift + scale z`); absent in
     /// the paper's networks.
     #[serde(default, skip_serializing_if = "Option::is_none")]
-    output: Option<InputMap>,
+    output: Option<Box<InputMap>>,
 }
 
 /// The hidden activations of one batch, kept for the reverse pass, in the
@@ -116,7 +116,7 @@ impl Mlp {
 
     /// The fixed map applied to the inputs, if any.
     pub fn input_map(&self) -> Option<&InputMap> {
-        self.input.as_ref()
+        self.input.as_deref()
     }
 
     /// Sets (or removes) the fixed input map; fails if it does not fit the
@@ -125,13 +125,13 @@ impl Mlp {
         if let Some(m) = &map {
             m.validate(self.input_dim())?;
         }
-        self.input = map;
+        self.input = map.map(Box::new);
         Ok(())
     }
 
     /// The fixed map the outputs are restored by, if any.
     pub fn output_map(&self) -> Option<&InputMap> {
-        self.output.as_ref()
+        self.output.as_deref()
     }
 
     /// Sets (or removes) the output map: outputs become `shift + scale z`.
@@ -139,7 +139,7 @@ impl Mlp {
         if let Some(m) = &map {
             m.validate(self.output_dim())?;
         }
-        self.output = map;
+        self.output = map.map(Box::new);
         Ok(())
     }
 
