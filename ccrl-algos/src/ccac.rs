@@ -75,7 +75,7 @@ pub struct CcacConfig {
     #[serde(default)]
     pub inputs: InputScaling,
     /// The critic's output: `Raw` (the paper) or `Standardized` by the
-    /// first rollout's returns.
+    /// scale of the reward over the initial states.
     #[serde(default)]
     pub critic_output: InputScaling,
     /// Where the critic is fitted: `Initial` (the paper) or `Every(k)`.
@@ -177,24 +177,12 @@ impl<'a, S: System> Ccac<'a, S> {
         actor_net.set_input_map(config.inputs.state_map(initial))?;
         let mut critic_net = config.critic.build(n + m, 1, &mut rng)?;
         critic_net.set_input_map(config.inputs.state_action_map(initial, system.action_bounds()))?;
+        if config.critic_output == InputScaling::Standardized {
+            critic_net.set_output_map(Some(value_map(system, initial, &config, seed)?))?;
+        }
         let actor = Actor::new(actor_net, system.action_bounds().clone())?;
         let critic = Critic::new(critic_net, n, m)?;
-        let scaled = config.critic_output == InputScaling::Standardized;
-        let mut trainer = Self::from_parts(system, initial, config, seed, actor, critic)?;
-        if scaled {
-            trainer.standardize_critic_output()?;
-        }
-        Ok(trainer)
-    }
-
-    /// Gives the critic an output map from the returns of the first
-    /// iteration's rollout (its trajectories and noise; nothing is
-    /// trained), so that it predicts values in units of their spread.
-    fn standardize_critic_output(&mut self) -> Result<()> {
-        let out = self.rollout.run(&self.actor, &self.critic, self.seed, 0, GradientRequest::None)?;
-        let map = value_map(&out.returns, self.rollout.settings())?;
-        self.critic.net.set_output_map(Some(map))?;
-        Ok(())
+        Self::from_parts(system, initial, config, seed, actor, critic)
     }
 
     /// A trainer starting from given networks.
@@ -383,18 +371,36 @@ impl<S: System> Trainer for Ccac<'_, S> {
     }
 }
 
-/// The critic's output map for N-step returns `returns`: their mean and
-/// spread times `1 / (1 - gamma^N)`, what a stationary policy's returns add
-/// up to (capped at ten horizons: undiscounted values have no stationary
-/// sum). A spread below a thousandth of the mean is raised to that.
-fn value_map(returns: &[f64], settings: &RolloutSettings) -> Result<InputMap> {
-    let tail = (1.0 / (1.0 - settings.gamma.powi(settings.horizon as i32))).min(10.0);
-    let k = returns.len() as f64;
-    let mean = returns.iter().sum::<f64>() / k;
-    let std = (returns.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / k).sqrt();
+/// States sampled for the critic's output map.
+const VALUE_SAMPLES: usize = 4096;
+
+/// The critic's output map: the mean and spread of the one-step reward
+/// `r(s_0, a_c)` over initial states (stream `(seed, Init, 1, 0)`) at the
+/// centre `a_c` of the action box, times the discounted horizon
+/// `1 / (1 - gamma)` (at most ten rollout horizons). It depends on the
+/// plant and the initial distribution, not on the untrained actor: a
+/// scale taken from the first rollout's returns followed whatever that
+/// random policy did (3.7 times larger on one seed, whose critic then
+/// diverged). A spread below a thousandth of the mean is raised to that.
+fn value_map<S: System>(system: &S, initial: &InitialDistribution, config: &CcacConfig, seed: u64) -> Result<InputMap> {
+    let bounds = system.action_bounds();
+    let centre: Vec<f64> = bounds.low().iter().zip(bounds.high()).map(|(l, h)| 0.5 * (l + h)).collect();
+    let mut rng = stream(seed, Purpose::Init, 1, 0);
+    let mut s = vec![0.0; system.state_dim()];
+    let rewards: Vec<f64> = (0..VALUE_SAMPLES)
+        .map(|_| {
+            initial.sample(&mut rng, &mut s);
+            system.reward(&s[..], &centre[..])
+        })
+        .collect();
+    let cap = 10.0 * config.horizon as f64;
+    let tail = if config.gamma < 1.0 { (1.0 / (1.0 - config.gamma)).min(cap) } else { cap };
+    let k = rewards.len() as f64;
+    let mean = rewards.iter().sum::<f64>() / k;
+    let std = (rewards.iter().map(|r| (r - mean).powi(2)).sum::<f64>() / k).sqrt();
     let spread = std.max(1e-3 * mean.abs());
     let scale = if spread > 0.0 { spread * tail } else { 1.0 };
-    check_finite(0, "initial N-step returns", &[mean * tail, scale])?;
+    check_finite(0, "rewards at the initial states", &[mean * tail, scale])?;
     Ok(InputMap::new(vec![mean * tail], vec![scale], 1)?)
 }
 

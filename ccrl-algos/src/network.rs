@@ -55,8 +55,8 @@ pub enum InputScaling {
     Raw,
     /// Standardised by a fixed [`InputMap`]: states by the mean and spread
     /// of the initial distribution, actions (critic) by the centre and
-    /// spread of the action box; the critic's output by the first rollout's
-    /// returns.
+    /// spread of the action box; the critic's output by the scale of the
+    /// reward over the initial states.
     Standardized,
 }
 
