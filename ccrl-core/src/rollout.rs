@@ -151,8 +151,6 @@ pub struct RolloutOutcome {
     pub safe_count: usize,
     /// Per trajectory, whether it stayed safe for all N steps.
     pub safe: Vec<bool>,
-    /// Per trajectory, the discounted N-step return `sum_{t<N} gamma^t r_t`.
-    pub returns: Vec<f64>,
     /// Estimate of `J_r`.
     pub reward_objective: f64,
     /// Estimate of `J_c`.
@@ -434,12 +432,10 @@ impl<S: System> Context<'_, S> {
         workspaces.par_iter_mut().enumerate().for_each(|(c, ws)| ctx.forward(ws, actor, critic, seed, iteration, c));
         let total = settings.trajectories as f64;
         let mut safe = Vec::with_capacity(settings.trajectories);
-        let mut returns = Vec::with_capacity(settings.trajectories);
         let (mut reward_sum, mut cost_sum, mut loss_sum) = (0.0, 0.0, 0.0);
         let mut critic_gradient = vec![0.0; critic.net.num_params()];
         for ws in workspaces.iter() {
             safe.extend_from_slice(&ws.safe[..ws.rows]);
-            returns.extend_from_slice(&ws.returns[..ws.rows]);
             reward_sum += ws.reward_sum;
             cost_sum += ws.costs[..ws.rows].iter().sum::<f64>();
             loss_sum += ws.critic_loss_sum;
@@ -481,7 +477,6 @@ impl<S: System> Context<'_, S> {
         Ok(RolloutOutcome {
             safe_count: summary.safe_count,
             safe,
-            returns,
             reward_objective: summary.reward_objective,
             constraint_objective: summary.constraint_objective,
             actor_gradient,
