@@ -7,7 +7,7 @@
 //! percentiles are reported: shared machines are noisy, and means hide it.
 
 use crate::config::{AlgorithmConfig, ExperimentConfig};
-use crate::controller::Controller;
+use crate::controller::{self, Deployed};
 use crate::run::InputError;
 use crate::suite::SuiteConfig;
 use anyhow::{Context, Result};
@@ -35,10 +35,14 @@ pub struct Timing {
     pub mean_us: f64,
 }
 
-/// Times `controller` on `trajectories` closed-loop trajectories of the
-/// experiment's horizon.
-pub fn time_controller(config: &ExperimentConfig, controller: &Controller, trajectories: usize) -> Result<Vec<f64>> {
-    let system = config.system.build()?;
+/// Times `controller` on `system` along `trajectories` closed-loop
+/// trajectories of the experiment's horizon; µs per call.
+pub fn time_steps<S: System, P: Policy>(
+    system: &S,
+    controller: &P,
+    config: &ExperimentConfig,
+    trajectories: usize,
+) -> Vec<f64> {
     let (n, m, q) = (system.state_dim(), system.action_dim(), system.noise_dim());
     let steps = config.algorithm.horizon();
     let mut scratch = controller.scratch(1);
@@ -61,7 +65,7 @@ pub fn time_controller(config: &ExperimentConfig, controller: &Controller, traje
             s.copy_from_slice(&next);
         }
     }
-    Ok(times)
+    times
 }
 
 fn summarise(method: String, threshold: f64, mut times: Vec<f64>) -> Timing {
@@ -74,7 +78,7 @@ fn summarise(method: String, threshold: f64, mut times: Vec<f64>) -> Timing {
 /// One controller to time, with the experiment it belongs to.
 struct Target {
     config: ExperimentConfig,
-    controller: Controller,
+    controller: Box<dyn Deployed>,
     label: String,
 }
 
@@ -103,7 +107,7 @@ fn targets(path: &Path) -> Result<(Vec<Target>, PathBuf)> {
                 continue;
             }
             seen.push(config.name.clone());
-            let controller = Controller::load(&dir, &config)?;
+            let controller = controller::load(&dir, &config)?;
             out.push(Target { label: config.algorithm.name(), config, controller });
         }
         return Ok((out, path.to_path_buf()));
@@ -138,12 +142,12 @@ fn targets(path: &Path) -> Result<(Vec<Target>, PathBuf)> {
 }
 
 /// The controller of `config`, from the run folder `dir` if it trains.
-fn locate(config: &ExperimentConfig, dir: &Path) -> Result<Option<Controller>> {
+fn locate(config: &ExperimentConfig, dir: &Path) -> Result<Option<Box<dyn Deployed>>> {
     if !config.algorithm.trains() {
-        return Ok(Some(Controller::build(config, None)?));
+        return Ok(Some(controller::deploy(config, None)?));
     }
-    if dir.join("policy.json").exists() {
-        return Ok(Some(Controller::load(dir, config)?));
+    if dir.join(controller::POLICY_FILE).exists() {
+        return Ok(Some(controller::load(dir, config)?));
     }
     Ok(None)
 }
@@ -166,7 +170,7 @@ pub fn bench(path: &Path, out: Option<PathBuf>, trajectories: usize) -> Result<V
                 if let AlgorithmConfig::Smpc(c) = &mut config.algorithm {
                     c.prediction_horizon = 20;
                 }
-                let controller = Controller::build(&config, None)?;
+                let controller = controller::deploy(&config, None)?;
                 extra.push(Target { label: "SMPC (H = 20)".into(), config, controller });
             }
         }
@@ -175,7 +179,7 @@ pub fn bench(path: &Path, out: Option<PathBuf>, trajectories: usize) -> Result<V
     let mut timings = Vec::new();
     for t in &targets {
         eprintln!("timing {} ({})", t.label, t.config.name);
-        let times = time_controller(&t.config, &t.controller, trajectories)?;
+        let times = t.controller.time_steps(&t.config, trajectories)?;
         let label = match &t.config.algorithm {
             AlgorithmConfig::Smpc(c) if t.label == "SMPC" => format!("SMPC (H = {})", c.prediction_horizon),
             _ => t.label.clone(),

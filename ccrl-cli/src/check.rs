@@ -13,7 +13,7 @@ use ccrl_core::policy::{Actor, Critic};
 use ccrl_core::rng::{stream, Purpose};
 use ccrl_core::rollout::{CriticStates, RolloutSettings};
 use ccrl_core::scalar::Precision;
-use ccrl_core::System;
+use ccrl_core::Plant;
 use std::path::Path;
 
 /// Largest relative error accepted for plant Jacobians (central
@@ -40,7 +40,17 @@ impl CheckOutcome {
 /// directions through a small rollout.
 pub fn check(path: &Path, samples: usize, directions: usize) -> Result<CheckOutcome> {
     let config = ExperimentConfig::load(path).map_err(InputError)?;
-    let system = config.system.build().map_err(|e| InputError(e.into()))?;
+    config.system.commands().map_err(|e| InputError(e.into()))?.check(&config, path, samples, directions)
+}
+
+/// [`check`] on plant type `S`.
+pub(crate) fn check_on<S: Plant>(
+    system: &S,
+    config: &ExperimentConfig,
+    path: &Path,
+    samples: usize,
+    directions: usize,
+) -> Result<CheckOutcome> {
     let (actor_net, critic_net, trajectories, horizon, gamma, eta) = match &config.algorithm {
         AlgorithmConfig::Ccac(c) => (c.actor.clone(), c.critic.clone(), c.trajectories, c.horizon, c.gamma, c.eta),
         // A model-free experiment uses no model gradient, but its plant can be
@@ -72,9 +82,9 @@ pub fn check(path: &Path, samples: usize, directions: usize) -> Result<CheckOutc
         system.noise_dim()
     );
 
-    let points = sample_points(&system, &config.initial, &actor, samples, config.seed)?;
+    let points = sample_points(system, &config.initial, &actor, samples, config.seed)?;
     let mut items: Vec<(CheckItem, f64)> =
-        check_jacobians(&system, &points).into_iter().map(|i| (i, JACOBIAN_TOLERANCE)).collect();
+        check_jacobians(system, &points).into_iter().map(|i| (i, JACOBIAN_TOLERANCE)).collect();
     // A small rollout of the experiment's horizon, in f64, keeps the check
     // fast and free of single-precision rounding.
     let settings = RolloutSettings {
@@ -86,8 +96,7 @@ pub fn check(path: &Path, samples: usize, directions: usize) -> Result<CheckOutc
         precision: Precision::F64,
         critic_states: CriticStates::Initial,
     };
-    let rollout =
-        check_rollout_gradients(&system, &config.initial, &actor, &critic, settings, directions, config.seed)?;
+    let rollout = check_rollout_gradients(system, &config.initial, &actor, &critic, settings, directions, config.seed)?;
     items.extend(rollout.into_iter().map(|i| (i, ROLLOUT_TOLERANCE)));
 
     println!("{:<22} {:>12} {:>10}", "derivative", "max error", "tolerance");

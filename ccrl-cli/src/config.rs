@@ -1,5 +1,6 @@
 //! Experiment files: the RON form a user writes, and its validation.
 
+use crate::plant_registry::PlantSpec;
 use anyhow::{Context, Result};
 use ccrl_algos::ccac::CcacConfig;
 use ccrl_algos::ccac_pi::CcacPiConfig;
@@ -8,8 +9,6 @@ use ccrl_algos::penalty::PenaltyRule;
 use ccrl_algos::shield::ShieldConfig;
 use ccrl_algos::smpc::SmpcConfig;
 use ccrl_core::initial::InitialDistribution;
-use ccrl_core::System;
-use ccrl_systems::SystemSpec;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
@@ -23,8 +22,8 @@ pub struct ExperimentConfig {
     /// Seed of every random stream (initialisation, training, evaluation).
     #[serde(default)]
     pub seed: u64,
-    /// The plant, by registry name with its parameters.
-    pub system: SystemSpec,
+    /// The plant, by registered name with its parameters.
+    pub system: PlantSpec,
     /// Distribution of the initial state.
     pub initial: InitialDistribution,
     /// The training algorithm.
@@ -205,7 +204,7 @@ impl ExperimentConfig {
         if self.name.trim().is_empty() || self.name.contains(['/', '\\']) {
             anyhow::bail!("name: must be non-empty and contain no path separators, got {:?}", self.name);
         }
-        let system = self.system.build().context("system")?;
+        let system = self.system.commands().context("system")?;
         self.initial.validate(system.state_dim()).context("initial")?;
         match &self.algorithm {
             AlgorithmConfig::Ccac(c) => c.validate("algorithm")?,

@@ -1,30 +1,35 @@
 //! Every method's deployed controller behind one type, so evaluation, the
 //! suite's figures and the timing benchmark treat learned policies, SMPC
-//! and shielding alike.
+//! and shielding alike: [`Controller`] on one plant type, and [`Deployed`],
+//! a controller together with its plant, which the plant-independent parts
+//! of the CLI hold.
 
 use crate::config::{AlgorithmConfig, ExperimentConfig};
+use crate::outcomes::EvaluationSamples;
+use crate::suite::TrajectoryPlot;
 use anyhow::{Context, Result};
 use ccrl_algos::controller_stats::ControllerStats;
 use ccrl_algos::shield::{ConstantBackup, Shield, ShieldScratch};
 use ccrl_algos::smpc::{Smpc, SmpcScratch};
+use ccrl_core::evaluation::SimulationSettings;
 use ccrl_core::initial::InitialDistribution;
 use ccrl_core::policy::{Actor, ActorScratch, Policy};
-use ccrl_systems::AnySystem;
+use ccrl_core::Plant;
 use faer::MatRef;
 use std::path::Path;
 
 /// File a trained network is saved to in a run folder.
 pub const POLICY_FILE: &str = "policy.json";
 
-/// A method's controller on a built-in plant.
+/// A method's controller on plant type `S`.
 #[derive(Debug)]
-pub enum Controller {
+pub enum Controller<S: Plant> {
     /// A trained network (CCAC, FWP, MF-PD's mean action).
     Learned(Actor),
     /// Stochastic-tube SMPC.
-    Smpc(Box<Smpc<AnySystem>>),
+    Smpc(Box<Smpc<S>>),
     /// A trained unconstrained network behind a shield.
-    Shield(Box<Shield<AnySystem, Actor, ConstantBackup>>),
+    Shield(Box<Shield<S, Actor, ConstantBackup>>),
 }
 
 /// Buffers of a [`Controller`].
@@ -48,11 +53,11 @@ fn centre(initial: &InitialDistribution) -> Vec<f64> {
     }
 }
 
-impl Controller {
-    /// The controller of `config`'s method; `actor` is the trained network
-    /// (needed by all methods but SMPC).
-    pub fn build(config: &ExperimentConfig, actor: Option<Actor>) -> Result<Self> {
-        let system = config.system.build()?;
+impl<S: Plant> Controller<S> {
+    /// The controller of `config`'s method on `system`; `actor` is the
+    /// trained network (needed by all methods but SMPC).
+    pub fn build(system: &S, config: &ExperimentConfig, actor: Option<Actor>) -> Result<Self> {
+        let system = system.clone();
         let need = || anyhow::anyhow!("{}: a trained policy is needed", config.name);
         Ok(match &config.algorithm {
             AlgorithmConfig::Ccac(_) | AlgorithmConfig::Mfpd(_) => Controller::Learned(actor.ok_or_else(need)?),
@@ -67,21 +72,6 @@ impl Controller {
                 Controller::Shield(Box::new(shield))
             }
         })
-    }
-
-    /// The controller of the run saved in `dir` (its `experiment.ron` and,
-    /// for trained methods, its `policy.json`).
-    pub fn load(dir: &Path, config: &ExperimentConfig) -> Result<Self> {
-        let actor = if config.algorithm.trains() {
-            let path = dir.join(POLICY_FILE);
-            let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
-            let actor: Actor =
-                serde_json::from_str(&text).with_context(|| format!("{}: not a policy", path.display()))?;
-            Some(actor.validate().with_context(|| format!("{}: invalid policy", path.display()))?)
-        } else {
-            None
-        };
-        Self::build(config, actor)
     }
 
     /// Step counts of an online controller (`None` for a plain network).
@@ -103,7 +93,7 @@ impl Controller {
     }
 }
 
-impl Policy for Controller {
+impl<S: Plant> Policy for Controller<S> {
     type Scratch = ControllerScratch;
 
     fn state_dim(&self) -> usize {
@@ -156,4 +146,89 @@ impl Policy for Controller {
             _ => unreachable!("scratch made by another controller"),
         }
     }
+}
+
+/// A deployed controller with its plant: what evaluation, the report and
+/// the timing benchmark need, without knowing the plant's type. Each call
+/// runs a whole simulation in code compiled for that type.
+pub trait Deployed {
+    /// Simulates both evaluation samples (joint constraint, long-rollout
+    /// reward) from `config`'s initial distribution with `settings`.
+    fn simulate_evaluation(
+        &self,
+        config: &ExperimentConfig,
+        settings: &(SimulationSettings, SimulationSettings),
+    ) -> Result<EvaluationSamples>;
+    /// The mean of `plot`'s state component over its noisy simulations.
+    fn mean_path(&self, plot: &TrajectoryPlot, seed: u64) -> Result<Vec<f64>>;
+    /// The time of every call along `trajectories` closed-loop trajectories
+    /// of the experiment's horizon, µs.
+    fn time_steps(&self, config: &ExperimentConfig, trajectories: usize) -> Result<Vec<f64>>;
+    /// Step counts of an online controller (`None` for a plain network).
+    fn stats(&self) -> Option<ControllerStats>;
+    /// Zeroes the step counts.
+    fn reset_stats(&self);
+}
+
+/// [`Deployed`] for plant type `S`.
+pub struct OnPlant<S: Plant> {
+    system: S,
+    controller: Controller<S>,
+}
+
+impl<S: Plant> OnPlant<S> {
+    /// The controller of `config`'s method on `system`.
+    pub fn new(system: &S, config: &ExperimentConfig, actor: Option<Actor>) -> Result<Self> {
+        Ok(Self { system: system.clone(), controller: Controller::build(system, config, actor)? })
+    }
+}
+
+impl<S: Plant> Deployed for OnPlant<S> {
+    fn simulate_evaluation(
+        &self,
+        config: &ExperimentConfig,
+        settings: &(SimulationSettings, SimulationSettings),
+    ) -> Result<EvaluationSamples> {
+        crate::run::simulate_evaluation(&self.system, &self.controller, config, settings)
+    }
+
+    fn mean_path(&self, plot: &TrajectoryPlot, seed: u64) -> Result<Vec<f64>> {
+        crate::suite::mean_path(&self.system, &self.controller, plot, seed)
+    }
+
+    fn time_steps(&self, config: &ExperimentConfig, trajectories: usize) -> Result<Vec<f64>> {
+        Ok(crate::bench::time_steps(&self.system, &self.controller, config, trajectories))
+    }
+
+    fn stats(&self) -> Option<ControllerStats> {
+        self.controller.stats()
+    }
+
+    fn reset_stats(&self) {
+        self.controller.reset_stats()
+    }
+}
+
+/// The trained network saved in the run folder `dir`, if `config`'s method
+/// trains one.
+pub fn load_actor(dir: &Path, config: &ExperimentConfig) -> Result<Option<Actor>> {
+    if !config.algorithm.trains() {
+        return Ok(None);
+    }
+    let path = dir.join(POLICY_FILE);
+    let text = std::fs::read_to_string(&path).with_context(|| format!("cannot read {}", path.display()))?;
+    let actor: Actor = serde_json::from_str(&text).with_context(|| format!("{}: not a policy", path.display()))?;
+    Ok(Some(actor.validate().with_context(|| format!("{}: invalid policy", path.display()))?))
+}
+
+/// The controller of the run saved in `dir` (its `experiment.ron` and, for
+/// trained methods, its `policy.json`), on its plant.
+pub fn load(dir: &Path, config: &ExperimentConfig) -> Result<Box<dyn Deployed>> {
+    let actor = load_actor(dir, config)?;
+    deploy(config, actor)
+}
+
+/// The controller of `config`'s method on its plant.
+pub fn deploy(config: &ExperimentConfig, actor: Option<Actor>) -> Result<Box<dyn Deployed>> {
+    config.system.commands()?.deploy(config, actor)
 }

@@ -1,7 +1,9 @@
-//! The library behind `ccrl-cli`: experiment files, the `run` and `eval`
-//! commands, and the files they write. The binary is a thin argument parser
-//! over it; tests drive it directly.
+//! The library behind `ccrl-cli`: experiment files, every command, and the
+//! files they write. [`App`] is the whole command-line application; the
+//! shipped binary is `App::new().run()`, and a user's crate registers its
+//! own plants on it (`App::new().plant::<Room>("Room").run()`).
 
+pub mod app;
 pub mod bench;
 pub mod check;
 pub mod checkpoint;
@@ -11,8 +13,12 @@ pub mod files;
 pub mod metrics;
 pub mod outcomes;
 pub mod paired;
+pub mod pipeline;
+pub mod plant_registry;
 pub mod plot;
 pub mod progress;
 pub mod run;
 pub mod suite;
 pub mod summary;
+
+pub use app::App;

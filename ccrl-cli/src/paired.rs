@@ -15,13 +15,12 @@
 //! here.
 
 use crate::config::{AlgorithmConfig, ExperimentConfig};
-use crate::controller::Controller;
+use crate::controller::Deployed;
 use crate::outcomes::{self, EvaluationSamples, OUTCOMES_FILE};
-use crate::run::{evaluation_settings, simulate_evaluation};
+use crate::run::evaluation_settings;
 use anyhow::Result;
 use ccrl_core::evaluation::{SimulationSettings, TrajectoryOutcome};
 use ccrl_core::stats::{mean_half_width, wilson_interval, Z_95};
-use ccrl_core::System;
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -32,7 +31,7 @@ pub struct PairedRun<'a> {
     /// Its experiment.
     pub config: &'a ExperimentConfig,
     /// Its deployed controller.
-    pub controller: &'a Controller,
+    pub controller: &'a dyn Deployed,
     /// Method name.
     pub method: &'a str,
     /// `1 - delta`, in millionths (the report's grouping key).
@@ -57,10 +56,10 @@ fn samples_on(run: &PairedRun<'_>, settings: &Settings) -> Result<Option<Evaluat
         if !path.exists() {
             return Ok(None);
         }
-        let n = run.config.system.build()?.state_dim();
+        let n = run.config.system.commands()?.state_dim();
         return outcomes::read(&path, n).map(Some);
     }
-    simulate_evaluation(run.config, run.controller, settings).map(Some)
+    run.controller.simulate_evaluation(run.config, settings).map(Some)
 }
 
 /// Pooled paired differences of one method against one reference.
@@ -164,7 +163,7 @@ pub fn region_tables(runs: &[PairedRun<'_>]) -> Result<Option<(String, String)>>
         if !path.exists() {
             continue;
         }
-        let n = run.config.system.build()?.state_dim();
+        let n = run.config.system.commands()?.state_dim();
         let samples = outcomes::read(&path, n)?;
         for j in 0..n {
             let initial = &run.config.initial;

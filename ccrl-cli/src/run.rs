@@ -2,7 +2,7 @@
 
 use crate::checkpoint::{self, CheckpointData, CheckpointFile, Saveable, TrainerState};
 use crate::config::{AlgorithmConfig, ExperimentConfig};
-use crate::controller::{Controller, POLICY_FILE};
+use crate::controller::{self, Deployed, POLICY_FILE};
 use crate::files::{write_atomic, write_json};
 use crate::metrics::MetricsCsv;
 use crate::outcomes::{self, EvaluationSamples, OUTCOMES_FILE};
@@ -16,8 +16,9 @@ use ccrl_algos::mfpd::Mfpd;
 use ccrl_algos::observer::StopReason;
 use ccrl_algos::record::IterationRecord;
 use ccrl_core::evaluation::{simulate_sample, RewardEstimate, SafetyEstimate, SimulationSettings};
+use ccrl_core::policy::Policy;
 use ccrl_core::rng::Purpose;
-use ccrl_core::System;
+use ccrl_core::{Plant, System};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -98,9 +99,18 @@ pub fn resume(dir: &Path) -> Result<()> {
 }
 
 /// Trains (from scratch or from a checkpoint), evaluates and writes every
-/// output into `out`.
+/// output into `out`, on the experiment's plant.
 fn train(config: &ExperimentConfig, out: &Path, resume: Option<CheckpointData>) -> Result<()> {
-    let system = config.system.build().map_err(|e| InputError(e.into()))?;
+    config.system.commands().map_err(|e| InputError(e.into()))?.train(config, out, resume)
+}
+
+/// [`train`] on plant type `S`.
+pub(crate) fn train_on<S: Plant>(
+    system: &S,
+    config: &ExperimentConfig,
+    out: &Path,
+    resume: Option<CheckpointData>,
+) -> Result<()> {
     let (records, elapsed, state) = match resume {
         None => (Vec::new(), 0.0, None),
         Some(d) => (d.records, d.elapsed_seconds, Some(d.state)),
@@ -112,27 +122,23 @@ fn train(config: &ExperimentConfig, out: &Path, resume: Option<CheckpointData>) 
     match &config.algorithm {
         AlgorithmConfig::Ccac(c) | AlgorithmConfig::Shield(crate::config::ShieldExperiment { policy: c, .. }) => {
             let trainer = match state {
-                None => {
-                    Ccac::new(&system, &config.initial, c.clone(), config.seed).map_err(|e| InputError(e.into()))?
-                }
+                None => Ccac::new(system, &config.initial, c.clone(), config.seed).map_err(|e| InputError(e.into()))?,
                 Some(TrainerState::Ccac(s)) => {
-                    Ccac::from_state(&system, &config.initial, c.clone(), config.seed, s).map_err(misfit)?
+                    Ccac::from_state(system, &config.initial, c.clone(), config.seed, s).map_err(misfit)?
                 }
                 Some(_) => return Err(wrong_kind().into()),
             };
-            finish(config, out, trainer, records, elapsed)
+            finish(system, config, out, trainer, records, elapsed)
         }
         AlgorithmConfig::Mfpd(c) => {
             let trainer = match state {
-                None => {
-                    Mfpd::new(&system, &config.initial, c.clone(), config.seed).map_err(|e| InputError(e.into()))?
-                }
+                None => Mfpd::new(system, &config.initial, c.clone(), config.seed).map_err(|e| InputError(e.into()))?,
                 Some(TrainerState::Mfpd(s)) => {
-                    Mfpd::from_state(&system, &config.initial, c.clone(), config.seed, s).map_err(misfit)?
+                    Mfpd::from_state(system, &config.initial, c.clone(), config.seed, s).map_err(misfit)?
                 }
                 Some(_) => return Err(wrong_kind().into()),
             };
-            finish(config, out, trainer, records, elapsed)
+            finish(system, config, out, trainer, records, elapsed)
         }
         AlgorithmConfig::Smpc(_) => Err(InputError(anyhow::anyhow!("SMPC does not train: nothing to resume")).into()),
     }
@@ -141,8 +147,8 @@ fn train(config: &ExperimentConfig, out: &Path, resume: Option<CheckpointData>) 
 /// An online controller with nothing to train: evaluates it and writes the
 /// summary.
 fn evaluate_online(config: &ExperimentConfig, out: &Path) -> Result<()> {
-    let controller = Controller::build(config, None).map_err(InputError)?;
-    let (summary, samples) = evaluate(config, &controller, &[], "online controller (no training)", 0.0, None)?;
+    let controller = controller::deploy(config, None).map_err(InputError)?;
+    let (summary, samples) = evaluate(config, controller.as_ref(), &[], "online controller (no training)", 0.0, None)?;
     write_outcomes(config, out, &samples)?;
     write_json(&out.join(SUMMARY_FILE), &summary)?;
     println!("{}", serde_json::to_string_pretty(&summary)?);
@@ -151,7 +157,8 @@ fn evaluate_online(config: &ExperimentConfig, out: &Path) -> Result<()> {
 
 /// Runs `trainer` to its stopping rule with progress, metrics and
 /// checkpoints, then saves, evaluates and plots.
-fn finish<T: Saveable>(
+fn finish<S: Plant, T: Saveable>(
+    system: &S,
     config: &ExperimentConfig,
     out: &Path,
     trainer: T,
@@ -184,7 +191,7 @@ fn finish<T: Saveable>(
         StopReason::MaxIterations => "max_iterations",
         StopReason::Converged => "converged",
     };
-    let controller = Controller::build(config, Some(actor))?;
+    let controller = crate::controller::OnPlant::new(system, config, Some(actor))?;
     let (summary, samples) = evaluate(config, &controller, &outcome.records, reason, outcome.wall_seconds, None)?;
     write_outcomes(config, out, &samples)?;
     plot_run(config, &outcome.records, out)?;
@@ -198,12 +205,12 @@ fn finish<T: Saveable>(
 /// with the experiment's own sample size it also rewrites `outcomes.csv`.
 pub fn eval(dir: &Path, trajectories: Option<usize>) -> Result<()> {
     let config = ExperimentConfig::load(&dir.join(EXPERIMENT_FILE)).map_err(InputError)?;
-    let controller = Controller::load(dir, &config)?;
+    let controller = controller::load(dir, &config)?;
     let records = crate::metrics::read(&dir.join(METRICS_FILE)).unwrap_or_default();
     let previous: Option<Summary> =
         std::fs::read_to_string(dir.join(SUMMARY_FILE)).ok().and_then(|t| serde_json::from_str(&t).ok());
     let (reason, wall) = previous.map(|s| (s.stop_reason, s.wall_seconds)).unwrap_or(("unknown".into(), 0.0));
-    let (summary, samples) = evaluate(&config, &controller, &records, &reason, wall, trajectories)?;
+    let (summary, samples) = evaluate(&config, controller.as_ref(), &records, &reason, wall, trajectories)?;
     // The experiment's own sample (no --trajectories) is the run's: keep its
     // trajectories for `report`, which a run made before outcomes.csv
     // existed lacks.
@@ -216,7 +223,7 @@ pub fn eval(dir: &Path, trajectories: Option<usize>) -> Result<()> {
 
 /// Writes every evaluation trajectory of the run to `outcomes.csv`.
 fn write_outcomes(config: &ExperimentConfig, out: &Path, samples: &EvaluationSamples) -> Result<()> {
-    let n = config.system.build()?.state_dim();
+    let n = config.system.commands()?.state_dim();
     outcomes::write(&out.join(OUTCOMES_FILE), samples, n)
 }
 
@@ -246,21 +253,22 @@ pub fn evaluation_settings(
     (safety, reward)
 }
 
-/// Simulates both evaluation samples of `controller` with the given settings.
-pub fn simulate_evaluation(
+/// Simulates both evaluation samples of `controller` on `system` from
+/// `config`'s initial distribution with the given settings.
+pub fn simulate_evaluation<S: System, P: Policy>(
+    system: &S,
+    controller: &P,
     config: &ExperimentConfig,
-    controller: &Controller,
     settings: &(SimulationSettings, SimulationSettings),
 ) -> Result<EvaluationSamples> {
-    let system = config.system.build()?;
-    let safety = simulate_sample(&system, controller, &config.initial, &settings.0, Purpose::EvalSafety)?;
-    let reward = simulate_sample(&system, controller, &config.initial, &settings.1, Purpose::EvalReward)?;
+    let safety = simulate_sample(system, controller, &config.initial, &settings.0, Purpose::EvalSafety)?;
+    let reward = simulate_sample(system, controller, &config.initial, &settings.1, Purpose::EvalReward)?;
     Ok(EvaluationSamples { safety, reward })
 }
 
 fn evaluate(
     config: &ExperimentConfig,
-    controller: &Controller,
+    controller: &dyn Deployed,
     records: &[IterationRecord],
     reason: &str,
     wall_seconds: f64,
@@ -273,7 +281,7 @@ fn evaluate(
     let horizon = settings.0.steps;
     let start = Instant::now();
     controller.reset_stats();
-    let samples = simulate_evaluation(config, controller, &settings)?;
+    let samples = controller.simulate_evaluation(config, &settings)?;
     let safety = SafetyEstimate::from_outcomes(&samples.safety.outcomes);
     let reward = RewardEstimate::from_outcomes(&samples.reward.outcomes, settings.1.steps)?;
     let delta = config.algorithm.delta();

@@ -4,7 +4,7 @@
 //! state trajectories (its Fig. 5).
 
 use crate::config::ExperimentConfig;
-use crate::controller::Controller;
+use crate::controller::{self, Deployed};
 use crate::metrics;
 use crate::paired::{self, PairedRun};
 use crate::plot::{draw_panels, Band, Panel, Series};
@@ -137,7 +137,7 @@ struct RunResult {
     summary: Summary,
     records: Vec<ccrl_algos::record::IterationRecord>,
     config: ExperimentConfig,
-    controller: Controller,
+    controller: Box<dyn Deployed>,
 }
 
 fn load_run(dir: &Path) -> Result<RunResult> {
@@ -146,7 +146,7 @@ fn load_run(dir: &Path) -> Result<RunResult> {
     let config = ExperimentConfig::load(&dir.join("experiment.ron"))?;
     // Online controllers (SMPC) train nothing and have no learning curve.
     let records = if config.algorithm.trains() { metrics::read(&dir.join("metrics.csv"))? } else { Vec::new() };
-    let controller = Controller::load(dir, &config)?;
+    let controller = controller::load(dir, &config)?;
     Ok(RunResult { dir: dir.to_path_buf(), summary, records, config, controller })
 }
 
@@ -237,7 +237,7 @@ pub fn report(dir: &Path, suite_file: Option<&Path>) -> Result<()> {
         .map(|r| PairedRun {
             dir: &r.dir,
             config: &r.config,
-            controller: &r.controller,
+            controller: r.controller.as_ref(),
             method: &r.summary.algorithm,
             threshold: (r.summary.threshold * 1e6).round() as u64,
         })
@@ -341,28 +341,7 @@ fn draw_trajectories(dir: &Path, groups: &Groups<'_>, plot: &TrajectoryPlot) -> 
     let mut data = Vec::new();
     for ((t, method), rs) in groups {
         let r = rs[0];
-        let system = r.config.system.build()?;
-        if plot.start.len() != system.state_dim() || plot.state_index >= system.state_dim() {
-            anyhow::bail!("trajectory_plot: start and state_index must fit the plant's {} states", system.state_dim());
-        }
-        let (n, m, q) = (system.state_dim(), system.action_dim(), system.noise_dim());
-        let mut mean = vec![0.0; plot.steps + 1];
-        let mut scratch = r.controller.scratch(1);
-        let (mut a, mut xi, mut next) = (vec![0.0; m], vec![0.0; q], vec![0.0; n]);
-        for sim in 0..plot.simulations {
-            r.controller.start_episodes(&mut scratch, 1);
-            let mut rng = stream(r.summary.seed, Purpose::Other, 5, sim as u64);
-            let mut s = plot.start.clone();
-            mean[0] += s[plot.state_index];
-            for slot in &mut mean[1..] {
-                r.controller.act_one(&s, &mut a, &mut scratch);
-                system.sample_noise(&mut rng, &mut xi);
-                system.step(&s[..], &a[..], &xi[..], &mut next[..]);
-                s.copy_from_slice(&next);
-                *slot += s[plot.state_index];
-            }
-        }
-        mean.iter_mut().for_each(|v| *v /= plot.simulations as f64);
+        let mean = r.controller.mean_path(plot, r.summary.seed)?;
         let x: Vec<f64> = (0..=plot.steps).map(|k| k as f64).collect();
         data.push((*t, method.clone(), x, mean));
     }
@@ -382,4 +361,37 @@ fn draw_trajectories(dir: &Path, groups: &Groups<'_>, plot: &TrajectoryPlot) -> 
     let caption = format!("Mean of {} noisy closed-loop runs from {:?}", plot.simulations, plot.start);
     draw_panels(&panels, &caption, &dir.join("gap_trajectories.png"), &dir.join("gap_trajectories.svg"))?;
     Ok(())
+}
+
+/// The mean over `plot.simulations` noisy closed-loop runs of `controller`
+/// on `system` from `plot.start` of the plotted state component, at every
+/// step.
+pub fn mean_path<S: System, P: Policy>(
+    system: &S,
+    controller: &P,
+    plot: &TrajectoryPlot,
+    seed: u64,
+) -> Result<Vec<f64>> {
+    if plot.start.len() != system.state_dim() || plot.state_index >= system.state_dim() {
+        anyhow::bail!("trajectory_plot: start and state_index must fit the plant's {} states", system.state_dim());
+    }
+    let (n, m, q) = (system.state_dim(), system.action_dim(), system.noise_dim());
+    let mut mean = vec![0.0; plot.steps + 1];
+    let mut scratch = controller.scratch(1);
+    let (mut a, mut xi, mut next) = (vec![0.0; m], vec![0.0; q], vec![0.0; n]);
+    for sim in 0..plot.simulations {
+        controller.start_episodes(&mut scratch, 1);
+        let mut rng = stream(seed, Purpose::Other, 5, sim as u64);
+        let mut s = plot.start.clone();
+        mean[0] += s[plot.state_index];
+        for slot in &mut mean[1..] {
+            controller.act_one(&s, &mut a, &mut scratch);
+            system.sample_noise(&mut rng, &mut xi);
+            system.step(&s[..], &a[..], &xi[..], &mut next[..]);
+            s.copy_from_slice(&next);
+            *slot += s[plot.state_index];
+        }
+    }
+    mean.iter_mut().for_each(|v| *v /= plot.simulations as f64);
+    Ok(mean)
 }

@@ -24,6 +24,7 @@ pub mod input_map;
 pub mod jacobian;
 pub mod mlp;
 pub mod noise;
+pub mod plant;
 pub mod policy;
 pub mod real;
 pub mod rng;
@@ -36,5 +37,6 @@ pub mod stats;
 pub mod system;
 
 pub use error::{Error, Result};
+pub use plant::Plant;
 pub use real::Real;
 pub use system::System;

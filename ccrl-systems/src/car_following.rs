@@ -13,7 +13,7 @@
 
 use ccrl_core::bounds::ActionBounds;
 use ccrl_core::noise::TruncatedNormal;
-use ccrl_core::{Error, Real, Result, System};
+use ccrl_core::{Error, Plant, Real, Result, System};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -80,6 +80,14 @@ impl CarFollowing {
     /// The parameters.
     pub fn params(&self) -> &CarFollowingParams {
         &self.params
+    }
+}
+
+impl Plant for CarFollowing {
+    type Params = CarFollowingParams;
+
+    fn from_params(params: &CarFollowingParams) -> Result<Self> {
+        Self::new(params.clone())
     }
 }
 

@@ -13,7 +13,7 @@
 
 use ccrl_core::bounds::ActionBounds;
 use ccrl_core::noise::TruncatedNormal;
-use ccrl_core::{Error, Real, Result, System};
+use ccrl_core::{Error, Plant, Real, Result, System};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -81,6 +81,14 @@ impl CarFollowingDrag {
             .map_err(|e| Error::invalid("car_following_drag.min_accel/max_accel", e.to_string()))?;
         let noise = TruncatedNormal::new(-5.0, 5.0)?;
         Ok(Self { params, bounds, noise })
+    }
+}
+
+impl Plant for CarFollowingDrag {
+    type Params = CarFollowingDragParams;
+
+    fn from_params(params: &CarFollowingDragParams) -> Result<Self> {
+        Self::new(params.clone())
     }
 }
 

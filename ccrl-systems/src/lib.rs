@@ -11,19 +11,17 @@
 //! - [`two_tanks::TwoTanks`]: two cascaded tanks with Torricelli outflow and
 //!   an overflow limit on the lower one (nonlinear).
 //!
-//! [`registry::SystemSpec`] names every plant so that an experiment file can
-//! pick one with its parameters; [`registry::AnySystem`] is the built plant.
+//! Every plant implements [`ccrl_core::Plant`], so that the command-line
+//! tool can register it under a name and experiment files can choose it.
 
 pub mod car_following;
 pub mod car_following_drag;
 pub mod linear;
 pub mod pendulum;
-pub mod registry;
 pub mod two_tanks;
 
 pub use car_following::CarFollowing;
 pub use car_following_drag::CarFollowingDrag;
 pub use linear::LinearGaussian;
 pub use pendulum::Pendulum;
-pub use registry::{AnySystem, SystemSpec};
 pub use two_tanks::TwoTanks;

@@ -13,7 +13,7 @@
 
 use ccrl_core::bounds::ActionBounds;
 use ccrl_core::noise::{standard_normal, TruncatedNormal};
-use ccrl_core::{Error, Real, Result, System};
+use ccrl_core::{Error, Plant, Real, Result, System};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -173,6 +173,14 @@ fn quadratic<D: Real>(x: &[D], m: &[f64]) -> D {
         }
     }
     total
+}
+
+impl Plant for LinearGaussian {
+    type Params = LinearGaussianParams;
+
+    fn from_params(params: &LinearGaussianParams) -> Result<Self> {
+        Self::new(params)
+    }
 }
 
 impl System for LinearGaussian {

@@ -16,7 +16,7 @@
 
 use ccrl_core::bounds::ActionBounds;
 use ccrl_core::noise::TruncatedNormal;
-use ccrl_core::{Error, Real, Result, System};
+use ccrl_core::{Error, Plant, Real, Result, System};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -97,6 +97,14 @@ impl Pendulum {
         let bounds = ActionBounds::new(vec![-params.max_torque], vec![params.max_torque])?;
         let noise = TruncatedNormal::new(-4.0, 4.0)?;
         Ok(Self { params, bounds, noise })
+    }
+}
+
+impl Plant for Pendulum {
+    type Params = PendulumParams;
+
+    fn from_params(params: &PendulumParams) -> Result<Self> {
+        Self::new(params.clone())
     }
 }
 

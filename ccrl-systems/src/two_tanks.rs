@@ -19,7 +19,7 @@
 
 use ccrl_core::bounds::ActionBounds;
 use ccrl_core::noise::TruncatedNormal;
-use ccrl_core::{Error, Real, Result, System};
+use ccrl_core::{Error, Plant, Real, Result, System};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
@@ -89,6 +89,14 @@ impl TwoTanks {
 #[inline]
 fn outflow<D: Real>(h: D) -> D {
     (h * h + EMPTY * EMPTY).sqrt().sqrt()
+}
+
+impl Plant for TwoTanks {
+    type Params = TwoTanksParams;
+
+    fn from_params(params: &TwoTanksParams) -> Result<Self> {
+        Self::new(params.clone())
+    }
 }
 
 impl System for TwoTanks {

@@ -1,0 +1,210 @@
+//! The command-line application as a library: [`App`] registers plants and
+//! runs every `ccrl-cli` command on them. The shipped binary is
+//! `App::new().run()`; a user's binary adds its own plants:
+//!
+//! ```no_run
+//! # use ccrl_cli::App;
+//! # type Room = ccrl_systems::CarFollowing;
+//! fn main() -> std::process::ExitCode {
+//!     App::new().plant::<Room>("Room").run()
+//! }
+//! ```
+//!
+//! Its experiment files then say `system: Room((...))`, and `run`, `eval`,
+//! `check`, `suite`, `report` and `bench` work on them as on the shipped
+//! plants.
+
+use crate::plant_registry::{self, PlantRegistry, RegistryError};
+use crate::run::{self, InputError};
+use ccrl_core::Plant;
+use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
+use std::ffi::OsString;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+/// The `ccrl-cli` application with its registered plants.
+#[derive(Debug)]
+pub struct App {
+    registry: PlantRegistry,
+    refused: Vec<RegistryError>,
+    name: &'static str,
+}
+
+impl Default for App {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl App {
+    /// The application with the shipped plants registered.
+    pub fn new() -> Self {
+        Self { registry: PlantRegistry::shipped(), refused: Vec::new(), name: "ccrl-cli" }
+    }
+
+    /// The application with no plants registered.
+    pub fn empty() -> Self {
+        Self { registry: PlantRegistry::empty(), ..Self::new() }
+    }
+
+    /// Registers plant type `P` under `name` (what experiment files write
+    /// as `system: name((...))`). A refused name is reported when the
+    /// application runs.
+    pub fn plant<P: Plant>(mut self, name: &'static str) -> Self {
+        if let Err(e) = self.registry.register::<P>(name) {
+            self.refused.push(e);
+        }
+        self
+    }
+
+    /// The program name shown in help and usage lines.
+    pub fn name(mut self, name: &'static str) -> Self {
+        self.name = name;
+        self
+    }
+
+    /// Parses the process's arguments and runs the command.
+    pub fn run(self) -> ExitCode {
+        self.run_with(std::env::args_os())
+    }
+
+    /// Parses `args` (the first is the program) and runs the command.
+    pub fn run_with<I: IntoIterator<Item = T>, T: Into<OsString> + Clone>(self, args: I) -> ExitCode {
+        if let Some(e) = self.refused.first() {
+            eprintln!("error: {e}");
+            return ExitCode::from(EXIT_INPUT);
+        }
+        let matches = Cli::command().name(self.name).bin_name(self.name).get_matches_from(args);
+        let cli = match Cli::from_arg_matches(&matches) {
+            Ok(cli) => cli,
+            Err(e) => e.exit(),
+        };
+        if plant_registry::install(self.registry).is_err() {
+            eprintln!("error: the plant registry was already in use before the application started");
+            return ExitCode::FAILURE;
+        }
+        execute(cli.command)
+    }
+}
+
+#[derive(Parser)]
+#[command(version, about = "Chance-constrained reinforcement learning on stochastic systems")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Train on an experiment file, evaluate, and write the results.
+    Run {
+        /// The experiment (RON); with --resume, taken from the run folder.
+        #[arg(required_unless_present = "resume")]
+        experiment: Option<PathBuf>,
+        /// Output folder [default: results/<experiment name>/].
+        #[arg(long, conflicts_with = "resume")]
+        out: Option<PathBuf>,
+        /// Overwrite a folder that already holds a run.
+        #[arg(long, conflicts_with = "resume")]
+        force: bool,
+        /// Continue the interrupted run in this folder from its checkpoint.
+        #[arg(long, value_name = "DIR")]
+        resume: Option<PathBuf>,
+        /// Replace the experiment's seed.
+        #[arg(long, conflicts_with = "resume")]
+        seed: Option<u64>,
+    },
+    /// Run every run of a suite file (method x threshold x seed), then report.
+    Suite {
+        /// The suite (RON).
+        suite: PathBuf,
+        /// Output folder [default: results/<suite name>/].
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Print one independent `ccrl-cli run` command per run instead (for
+        /// GNU parallel or a job array), then the `report` command.
+        #[arg(long)]
+        list: bool,
+    },
+    /// Rebuild tables and figures from the finished run folders in DIR.
+    Report {
+        /// A folder of run folders.
+        dir: PathBuf,
+        /// The suite file, for the trajectory figure and curve selection
+        /// [default: DIR/suite.ron if present].
+        #[arg(long)]
+        suite: Option<PathBuf>,
+    },
+    /// Check a plant: every num-dual Jacobian and the whole-rollout gradient
+    /// against finite differences; exits non-zero above tolerance.
+    Check {
+        /// The experiment (RON) naming the plant.
+        experiment: PathBuf,
+        /// Sampled (state, action, noise) points.
+        #[arg(long, default_value_t = 200)]
+        samples: usize,
+        /// Random directions for the rollout gradient.
+        #[arg(long, default_value_t = 3)]
+        directions: usize,
+    },
+    /// Time one step of every method (the paper's table IV): writes
+    /// compute_time.md and compute_time.csv.
+    Bench {
+        /// An experiment file, a suite file, a run folder or a folder of run
+        /// folders. Trained methods need their run folder (results/<name>/,
+        /// or the suite's folders).
+        target: PathBuf,
+        /// Output folder [default: the run or suite folder].
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Closed-loop trajectories timed per method.
+        #[arg(long, default_value_t = 20)]
+        trajectories: usize,
+    },
+    /// Re-evaluate the policy saved in a run folder and print the summary
+    /// (and, at the experiment's own sample size, rewrite outcomes.csv).
+    Eval {
+        /// A folder written by `run`.
+        dir: PathBuf,
+        /// Trajectories for the safe probability [default: the experiment's].
+        #[arg(long)]
+        trajectories: Option<usize>,
+    },
+}
+
+/// Exit code of bad input (configuration, arguments).
+const EXIT_INPUT: u8 = 2;
+
+fn execute(command: Command) -> ExitCode {
+    let result = match command {
+        Command::Run { resume: Some(dir), .. } => run::resume(&dir),
+        Command::Run { experiment, out, force, resume: None, seed } => {
+            run::run_with(&experiment.expect("clap requires it without --resume"), out, force, seed)
+        }
+        Command::Suite { suite, out, list } => crate::suite::suite(&suite, out, list),
+        Command::Report { dir, suite } => crate::suite::report(&dir, suite.as_deref()),
+        Command::Eval { dir, trajectories } => run::eval(&dir, trajectories),
+        Command::Bench { target, out, trajectories } => crate::bench::bench(&target, out, trajectories).map(|_| ()),
+        Command::Check { experiment, samples, directions } => {
+            match crate::check::check(&experiment, samples, directions) {
+                Ok(outcome) if outcome.passed() => Ok(()),
+                Ok(_) => {
+                    eprintln!("error: some derivatives disagree with finite differences (see FAIL above)");
+                    return ExitCode::FAILURE;
+                }
+                Err(e) => Err(e),
+            }
+        }
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            if e.downcast_ref::<InputError>().is_some() {
+                ExitCode::from(EXIT_INPUT)
+            } else {
+                ExitCode::FAILURE
+            }
+        }
+    }
+}

@@ -1,0 +1,87 @@
+//! The commands that need the plant's type, behind one object-safe trait.
+//!
+//! [`PlantCommands`] is where the CLI's plant-independent code meets a
+//! registered plant: the experiment's [`crate::plant_registry::PlantSpec`]
+//! builds a [`Built`] plant once, and each method here runs the generic
+//! pipeline (training, gradient checks, deployed controllers) compiled for
+//! that plant type.
+
+use crate::check::{self, CheckOutcome};
+use crate::checkpoint::CheckpointData;
+use crate::config::ExperimentConfig;
+use crate::controller::{Deployed, OnPlant};
+use anyhow::Result;
+use ccrl_core::bounds::ActionBounds;
+use ccrl_core::policy::Actor;
+use ccrl_core::Plant;
+use std::path::Path;
+
+/// What the CLI does with a built plant.
+pub trait PlantCommands: Send + Sync {
+    /// Dimension of the state.
+    fn state_dim(&self) -> usize;
+    /// Dimension of the action.
+    fn action_dim(&self) -> usize;
+    /// Dimension of the noise.
+    fn noise_dim(&self) -> usize;
+    /// The action box.
+    fn action_bounds(&self) -> &ActionBounds;
+    /// Trains `config`'s method (from `resume` if given), evaluates it and
+    /// writes every output into `out`.
+    fn train(&self, config: &ExperimentConfig, out: &Path, resume: Option<CheckpointData>) -> Result<()>;
+    /// Compares the plant's Jacobians and the rollout gradient with finite
+    /// differences (`ccrl-cli check`).
+    fn check(
+        &self,
+        config: &ExperimentConfig,
+        origin: &Path,
+        samples: usize,
+        directions: usize,
+    ) -> Result<CheckOutcome>;
+    /// The deployed controller of `config`'s method; `actor` is the trained
+    /// network, needed by every method but SMPC.
+    fn deploy(&self, config: &ExperimentConfig, actor: Option<Actor>) -> Result<Box<dyn Deployed>>;
+}
+
+/// A plant built from its experiment-file parameters.
+#[derive(Debug, Clone)]
+pub struct Built<P: Plant> {
+    plant: P,
+}
+
+impl<P: Plant> Built<P> {
+    /// Wraps a built plant.
+    pub fn new(plant: P) -> Self {
+        Self { plant }
+    }
+}
+
+impl<P: Plant> PlantCommands for Built<P> {
+    fn state_dim(&self) -> usize {
+        self.plant.state_dim()
+    }
+    fn action_dim(&self) -> usize {
+        self.plant.action_dim()
+    }
+    fn noise_dim(&self) -> usize {
+        self.plant.noise_dim()
+    }
+    fn action_bounds(&self) -> &ActionBounds {
+        self.plant.action_bounds()
+    }
+    fn train(&self, config: &ExperimentConfig, out: &Path, resume: Option<CheckpointData>) -> Result<()> {
+        crate::run::train_on(&self.plant, config, out, resume)
+    }
+    fn check(
+        &self,
+        config: &ExperimentConfig,
+        origin: &Path,
+        samples: usize,
+        directions: usize,
+    ) -> Result<CheckOutcome> {
+        check::check_on(&self.plant, config, origin, samples, directions)
+    }
+    fn deploy(&self, config: &ExperimentConfig, actor: Option<Actor>) -> Result<Box<dyn Deployed>> {
+        Ok(Box::new(OnPlant::new(&self.plant, config, actor)?))
+    }
+}
