@@ -19,7 +19,11 @@
 //! - **a larger actor learning rate** (1e-3 decaying to 5e-5): Adam moves
 //!   each weight by about the learning rate per step, so the paper's
 //!   schedule lets a weight travel only about 0.1 in 1000 iterations, too
-//!   little for the stiff feedback a tight chance constraint needs.
+//!   little for the stiff feedback a tight chance constraint needs;
+//! - **twice the iterations on half the trajectories** (2000 at M = 4096,
+//!   the same number of simulated trajectories as the paper's 1000 at
+//!   8192): the actor's steps, not the gradient's precision, limit how far
+//!   it gets.
 //!
 //! Every other setting defaults to the paper's, and every field can still
 //! be set. An experiment file needs only `CcacPi((delta: 0.1))`.
@@ -41,7 +45,7 @@ use serde::{Deserialize, Serialize};
 pub struct CcacPiConfig {
     /// Allowed failure probability.
     pub delta: f64,
-    /// Trajectories per iteration (default 8192).
+    /// Trajectories per iteration (default 4096).
     #[serde(default = "defaults::trajectories")]
     pub trajectories: usize,
     /// Rollout length and constraint horizon (default 80).
@@ -71,13 +75,13 @@ pub struct CcacPiConfig {
     /// Stride of the critic's fitted states (default 8).
     #[serde(default = "defaults::critic_stride")]
     pub critic_stride: usize,
-    /// Actor learning rate (default 1e-3 decaying to 5e-5 over 1000).
+    /// Actor learning rate (default 1e-3 decaying to 5e-5 over 2000).
     #[serde(default = "defaults::actor_lr")]
     pub actor_lr: Schedule,
     /// Critic learning rate (default 2e-4).
     #[serde(default = "defaults::critic_lr")]
     pub critic_lr: Schedule,
-    /// When to stop (default 1000 iterations).
+    /// When to stop (default 2000 iterations).
     #[serde(default = "defaults::stop")]
     pub stop: StopRule,
 }
@@ -86,7 +90,7 @@ mod defaults {
     use super::*;
 
     pub fn trajectories() -> usize {
-        8192
+        4096
     }
     pub fn horizon() -> usize {
         80
@@ -107,13 +111,13 @@ mod defaults {
         8
     }
     pub fn actor_lr() -> Schedule {
-        Schedule::Exponential { start: 1e-3, end: 5e-5, iterations: 1000 }
+        Schedule::Exponential { start: 1e-3, end: 5e-5, iterations: 2000 }
     }
     pub fn critic_lr() -> Schedule {
         Schedule::Constant(2e-4)
     }
     pub fn stop() -> StopRule {
-        StopRule::iterations(1000)
+        StopRule::iterations(2000)
     }
 }
 
@@ -177,7 +181,7 @@ mod tests {
         assert_eq!(full.critic_states, CriticStates::Every(8));
         full.validate("algorithm").unwrap();
         let p: CcacPiConfig = ron::from_str("(delta: 0.01, horizon: 40, critic_stride: 4)").unwrap();
-        assert_eq!((p.horizon, p.critic_stride, p.trajectories), (40, 4, 8192));
+        assert_eq!((p.horizon, p.critic_stride, p.trajectories), (40, 4, 4096));
         assert!(ron::from_str::<CcacPiConfig>("(delta: 0.1, weighting: Raw)").is_err());
     }
 }
