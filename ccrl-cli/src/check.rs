@@ -23,10 +23,17 @@ pub const JACOBIAN_TOLERANCE: f64 = 1e-6;
 /// about 1e-9 on the shipped plants with smooth networks in f64).
 pub const ROLLOUT_TOLERANCE: f64 = 1e-6;
 
+/// A compared derivative must be at least this large for the check to
+/// prove something: a wrong derivative then shows an error a hundred times
+/// the rollout tolerance.
+pub const MIN_MAGNITUDE: f64 = 100.0 * ROLLOUT_TOLERANCE;
+
 /// Whether every check passed.
 pub struct CheckOutcome {
     /// Every item with its tolerance.
     pub items: Vec<(CheckItem, f64)>,
+    /// What could not be checked, and why.
+    pub notes: Vec<String>,
 }
 
 impl CheckOutcome {
@@ -87,7 +94,7 @@ pub(crate) fn check_on<S: Plant>(
         check_jacobians(system, &points).into_iter().map(|i| (i, JACOBIAN_TOLERANCE)).collect();
     // A small rollout of the experiment's horizon, in f64, keeps the check
     // fast and free of single-precision rounding.
-    let settings = RolloutSettings {
+    let mut settings = RolloutSettings {
         trajectories: 64.min(trajectories),
         horizon,
         chunk_size: 32,
@@ -96,18 +103,58 @@ pub(crate) fn check_on<S: Plant>(
         precision: Precision::F64,
         critic_states: CriticStates::Initial,
     };
-    let rollout = check_rollout_gradients(system, &config.initial, &actor, &critic, settings, directions, config.seed)?;
+    let mut notes = Vec::new();
+    let rollout = loop {
+        let rollout = check_rollout_gradients(
+            system,
+            &config.initial,
+            &actor,
+            &critic,
+            settings.clone(),
+            directions,
+            config.seed,
+        )?;
+        let cost = rollout.iter().find(|i| i.name.starts_with("grad J_c")).map_or(0.0, |i| i.magnitude);
+        if cost >= MIN_MAGNITUDE {
+            break rollout;
+        }
+        // No sampled trajectory came near the boundary, so both sides of the
+        // comparison are about zero. A wider sigmoid (smaller eta) gives
+        // every step a visible share of the cost.
+        if settings.eta <= eta * 1e-4 {
+            notes.push(format!(
+                "grad J_c could not be checked: it stays {cost:.1e} even with eta = {:.0e}, because the sampled trajectories stay far from the constraint boundary; the comparison above proves nothing about the constraint's gradient",
+                settings.eta
+            ));
+            break rollout;
+        }
+        println!(
+            "grad J_c is only {cost:.1e} at eta = {}: no sampled trajectory comes near the constraint boundary; retrying with eta = {}",
+            settings.eta,
+            settings.eta / 10.0
+        );
+        settings.eta /= 10.0;
+    };
+    for i in &rollout {
+        if i.magnitude < MIN_MAGNITUDE && !i.name.starts_with("grad J_c") {
+            notes.push(format!("{} is only {:.1e}: the comparison proves little", i.name, i.magnitude));
+        }
+    }
     items.extend(rollout.into_iter().map(|i| (i, ROLLOUT_TOLERANCE)));
 
-    println!("{:<22} {:>12} {:>10}", "derivative", "max error", "tolerance");
+    println!("{:<22} {:>12} {:>10} {:>10}", "derivative", "max error", "tolerance", "magnitude");
     for (item, tol) in &items {
         let verdict = if item.max_error <= *tol { "ok".to_string() } else { format!("FAIL at {}", item.worst) };
-        println!("{:<22} {:>12.3e} {:>10.0e}  {}", item.name, item.max_error, tol, verdict);
+        println!("{:<22} {:>12.3e} {:>10.0e} {:>10.1e}  {}", item.name, item.max_error, tol, item.magnitude, verdict);
     }
     println!(
-        "(error: |fd - exact| / max(|fd|, |exact|, 1) over {} sampled (state, action, noise) points, and along {directions} random parameter directions of a {}-trajectory rollout with tanh networks)",
+        "(error: |fd - exact| / max(|fd|, |exact|, 1) over {} sampled (state, action, noise) points, and along {directions} random parameter directions of a {}-trajectory rollout with tanh networks and eta = {}; magnitude: the largest |exact| compared)",
         points.len(),
-        64.min(trajectories)
+        64.min(trajectories),
+        settings.eta
     );
-    Ok(CheckOutcome { items })
+    for n in &notes {
+        println!("warning: {n}");
+    }
+    Ok(CheckOutcome { items, notes })
 }

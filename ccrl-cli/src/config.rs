@@ -148,6 +148,16 @@ impl AlgorithmConfig {
         }
     }
 
+    /// Trajectories per training iteration (`None` for SMPC).
+    pub fn training_trajectories(&self) -> Option<usize> {
+        match self {
+            AlgorithmConfig::Ccac(c) => Some(c.trajectories),
+            AlgorithmConfig::Mfpd(c) => Some(c.trajectories),
+            AlgorithmConfig::Smpc(_) => None,
+            AlgorithmConfig::Shield(c) => Some(c.policy.trajectories),
+        }
+    }
+
     /// The stopping rule of training (`None` for SMPC, which does not train).
     pub fn stop(&self) -> Option<&ccrl_algos::executor::StopRule> {
         match self {

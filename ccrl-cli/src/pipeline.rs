@@ -12,9 +12,15 @@ use crate::config::ExperimentConfig;
 use crate::controller::{Deployed, OnPlant};
 use anyhow::Result;
 use ccrl_core::bounds::ActionBounds;
+use ccrl_core::initial::InitialDistribution;
 use ccrl_core::policy::Actor;
+use ccrl_core::rng::{stream, Purpose};
 use ccrl_core::Plant;
 use std::path::Path;
+
+/// The `Purpose::Other` stream id of the initial states sampled for
+/// [`PlantCommands::unsafe_start_share`].
+const UNSAFE_STARTS_STREAM: u64 = 11;
 
 /// What the CLI does with a built plant.
 pub trait PlantCommands: Send + Sync {
@@ -38,6 +44,9 @@ pub trait PlantCommands: Send + Sync {
         samples: usize,
         directions: usize,
     ) -> Result<CheckOutcome>;
+    /// The share of `samples` initial states drawn from `initial` (on a
+    /// stream of its own, so training is unchanged) that are already unsafe.
+    fn unsafe_start_share(&self, initial: &InitialDistribution, samples: usize, seed: u64) -> f64;
     /// The deployed controller of `config`'s method; `actor` is the trained
     /// network, needed by every method but SMPC.
     fn deploy(&self, config: &ExperimentConfig, actor: Option<Actor>) -> Result<Box<dyn Deployed>>;
@@ -80,6 +89,17 @@ impl<P: Plant> PlantCommands for Built<P> {
         directions: usize,
     ) -> Result<CheckOutcome> {
         check::check_on(&self.plant, config, origin, samples, directions)
+    }
+    fn unsafe_start_share(&self, initial: &InitialDistribution, samples: usize, seed: u64) -> f64 {
+        let mut rng = stream(seed, Purpose::Other, UNSAFE_STARTS_STREAM, 0);
+        let mut s = vec![0.0; self.plant.state_dim()];
+        let unsafe_starts = (0..samples)
+            .filter(|_| {
+                initial.sample(&mut rng, &mut s);
+                self.plant.constraint(&s[..]) >= 0.0
+            })
+            .count();
+        unsafe_starts as f64 / samples.max(1) as f64
     }
     fn deploy(&self, config: &ExperimentConfig, actor: Option<Actor>) -> Result<Box<dyn Deployed>> {
         Ok(Box::new(OnPlant::new(&self.plant, config, actor)?))

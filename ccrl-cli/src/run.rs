@@ -67,6 +67,9 @@ pub fn run_with(path: &Path, out: Option<PathBuf>, force: bool, seed: Option<u64
         let _ = std::fs::remove_file(out.join(stale));
     }
     write_atomic(&out.join(EXPERIMENT_FILE), config.to_ron()?.as_bytes())?;
+    for note in experiment_notes(&config)? {
+        eprintln!("warning: {note}");
+    }
     if !config.algorithm.trains() {
         eprintln!("evaluating {} ({}, online, no training) -> {}", config.name, config.algorithm.name(), out.display());
         return evaluate_online(&config, &out);
@@ -227,6 +230,49 @@ fn write_outcomes(config: &ExperimentConfig, out: &Path, samples: &EvaluationSam
     outcomes::write(&out.join(OUTCOMES_FILE), samples, n)
 }
 
+/// Initial states sampled to find the share that starts unsafe.
+const START_SAMPLES: usize = 10_000;
+/// Fewer expected failures per training iteration than this make the
+/// training estimate of `p_s` coarse.
+const MIN_EXPECTED_FAILURES: f64 = 10.0;
+
+/// What a user needs to know about an experiment before training: starts
+/// that are already unsafe, and a training sample too small to see the
+/// failures the threshold allows. Printed when a run starts and kept in the
+/// summary's notes.
+pub fn experiment_notes(config: &ExperimentConfig) -> Result<Vec<String>> {
+    let mut notes = Vec::new();
+    let plant = config.system.commands()?;
+    let share = plant.unsafe_start_share(&config.initial, START_SAMPLES, config.seed);
+    let delta = config.algorithm.delta();
+    if share > 0.0 {
+        let mut note = format!(
+            "{:.2}% of {START_SAMPLES} sampled initial states are already unsafe (h(s0) >= 0); they fail unless the first step brings them back",
+            share * 100.0
+        );
+        if share > delta {
+            note.push_str(&format!(
+                ", so the threshold {} is out of reach for most policies: check the initial distribution and h",
+                1.0 - delta
+            ));
+        }
+        notes.push(note);
+    }
+    // The shield's policy trains without the constraint: its failures do
+    // not steer anything.
+    let constrained = !matches!(config.algorithm, crate::config::AlgorithmConfig::Shield(_));
+    if let Some(m) = config.algorithm.training_trajectories().filter(|_| constrained) {
+        let expected = m as f64 * delta;
+        if expected < MIN_EXPECTED_FAILURES {
+            notes.push(format!(
+                "at the threshold, a training iteration's {m} trajectories hold about {expected:.1} failures (fewer than {MIN_EXPECTED_FAILURES:.0}): the training estimate of p_s is coarse; more trajectories per iteration (about {:.0}) make it sharper",
+                (MIN_EXPECTED_FAILURES / delta).ceil()
+            ));
+        }
+    }
+    Ok(notes)
+}
+
 /// The two evaluation samples' settings of an experiment: the
 /// joint-constraint sample (with `trajectories` replacing the experiment's
 /// count if given) and the long-rollout reward sample. Two runs with equal
@@ -286,7 +332,7 @@ fn evaluate(
     let reward = RewardEstimate::from_outcomes(&samples.reward.outcomes, settings.1.steps)?;
     let delta = config.algorithm.delta();
     let failures = safety.trajectories - safety.safe;
-    let mut notes = Vec::new();
+    let mut notes = experiment_notes(config)?;
     let controller_stats = controller.stats();
     if let Some(c) = &controller_stats {
         if c.softened > 0 || c.failed > 0 {

@@ -254,3 +254,73 @@ fn check_passes_on_the_shipped_plants() {
         }
     }
 }
+
+/// The magnitude column of `name`'s row in `check`'s table.
+fn magnitude(text: &str, name: &str) -> f64 {
+    let row = text.lines().find(|l| l.starts_with(name)).unwrap_or_else(|| panic!("no {name} row in {text}"));
+    let cols: Vec<&str> = row[name.len()..].split_whitespace().collect();
+    cols[2].parse().unwrap()
+}
+
+#[test]
+fn check_never_passes_a_vacuous_constraint_gradient_silently() {
+    let dir = temp_dir("vacuous");
+    // Car-following starts 3-5 m from its 2 m limit: at the shipped eta no
+    // sampled trajectory comes near it, and check widens the sigmoid.
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../experiments/car_following_ccac_90.ron");
+    let out = bin().arg("check").arg(&path).args(["--samples", "20", "--directions", "2"]).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    assert!(text.contains("retrying with eta = 1"), "{text}");
+    assert!(magnitude(&text, "grad J_c (rollout)") >= ccrl_cli::check::MIN_MAGNITUDE, "{text}");
+    assert!(!text.contains("warning:"), "{text}");
+
+    // A constraint no state can touch (h = -1 everywhere) has no gradient
+    // at any eta: check says so.
+    let far = std::fs::read_to_string(
+        Path::new(env!("CARGO_MANIFEST_DIR")).join("../experiments/wall_approach_ccac_pi_90.ron"),
+    )
+    .unwrap()
+    .replace("constraint: (c: [1.0, 0.0], d: 1.0)", "constraint: (c: [0.0, 0.0], d: 1.0)");
+    let exp = dir.join("far.ron");
+    std::fs::write(&exp, far).unwrap();
+    let out = bin().arg("check").arg(&exp).args(["--samples", "20", "--directions", "2"]).output().unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{text}");
+    assert!(magnitude(&text, "grad J_c (rollout)") < ccrl_cli::check::MIN_MAGNITUDE, "{text}");
+    assert!(text.contains("warning: grad J_c could not be checked"), "{text}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
+fn unsafe_starts_and_a_thin_failure_sample_are_reported_before_training() {
+    let dir = temp_dir("warnings");
+    // Every start sits inside the 2 m limit, and 256 trajectories at
+    // delta = 0.01 hold about 2.6 failures per iteration.
+    let exp = dir.join("unsafe.ron");
+    let text = TINY
+        .replace("high: [6.0, 7.0, 7.0]", "high: [6.0, 7.0, 1.5]")
+        .replace("low: [4.0, 5.0, 5.0]", "low: [4.0, 5.0, 1.0]")
+        .replace("delta: 0.1", "delta: 0.01");
+    std::fs::write(&exp, text).unwrap();
+    let out = dir.join("out");
+    let o = bin().arg("run").arg(&exp).arg("--out").arg(&out).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("warning: 100.00% of 10000 sampled initial states are already unsafe"), "{err}");
+    assert!(err.contains("out of reach"), "{err}");
+    assert!(err.contains("about 2.6 failures"), "{err}");
+    let notes = read_json(&out.join("summary.json"))["notes"].clone();
+    let notes: Vec<String> = serde_json::from_value(notes).unwrap();
+    assert!(notes.iter().any(|n| n.starts_with("100.00% of 10000 sampled initial states")), "{notes:?}");
+    assert!(notes.iter().any(|n| n.contains("about 2.6 failures")), "{notes:?}");
+
+    // The shipped starts are all safe, and 256 trajectories at delta = 0.1
+    // expect 25.6 failures: no warning.
+    let exp = dir.join("fine.ron");
+    std::fs::write(&exp, TINY).unwrap();
+    let o = bin().arg("run").arg(&exp).arg("--out").arg(dir.join("fine")).output().unwrap();
+    assert!(o.status.success());
+    assert!(!String::from_utf8_lossy(&o.stderr).contains("warning:"));
+    let _ = std::fs::remove_dir_all(&dir);
+}

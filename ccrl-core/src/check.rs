@@ -28,6 +28,10 @@ pub struct CheckItem {
     pub max_error: f64,
     /// Where it was largest, for the report.
     pub worst: String,
+    /// Largest magnitude of the exact derivative compared. Near zero, the
+    /// error is small whatever the code computes, and the check proves
+    /// nothing.
+    pub magnitude: f64,
 }
 
 fn error(fd: f64, exact: f64) -> f64 {
@@ -39,7 +43,8 @@ fn error(fd: f64, exact: f64) -> f64 {
     }
 }
 
-fn record(item: &mut CheckItem, e: f64, at: impl FnOnce() -> String) {
+fn record(item: &mut CheckItem, e: f64, exact: f64, at: impl FnOnce() -> String) {
+    item.magnitude = item.magnitude.max(exact.abs());
     if e > item.max_error || (item.worst.is_empty() && e == item.max_error) {
         item.max_error = e;
         item.worst = at();
@@ -47,7 +52,7 @@ fn record(item: &mut CheckItem, e: f64, at: impl FnOnce() -> String) {
 }
 
 fn item(name: &str) -> CheckItem {
-    CheckItem { name: name.into(), max_error: 0.0, worst: String::new() }
+    CheckItem { name: name.into(), max_error: 0.0, worst: String::new(), magnitude: 0.0 }
 }
 
 /// States, actions and noises at which to check a plant: `samples` states
@@ -118,12 +123,14 @@ pub fn check_jacobians<S: System>(system: &S, points: &[Point]) -> Vec<CheckItem
             system.step(&sm[..], &a[..], &xi[..], &mut fm[..]);
             for i in 0..n {
                 let e = error((fp[i] - fm[i]) / (2.0 * h), tr.fs[i * n + j]);
-                record(&mut items[0], e, || format!("d f[{i}] / d s[{j}] at sample {p}, s = {s:?}, a = {a:?}"));
+                record(&mut items[0], e, tr.fs[i * n + j], || {
+                    format!("d f[{i}] / d s[{j}] at sample {p}, s = {s:?}, a = {a:?}")
+                });
             }
             let fd = (system.reward(&sp[..], &a[..]) - system.reward(&sm[..], &a[..])) / (2.0 * h);
-            record(&mut items[3], error(fd, rs[j]), || format!("d r / d s[{j}] at s = {s:?}, a = {a:?}"));
+            record(&mut items[3], error(fd, rs[j]), rs[j], || format!("d r / d s[{j}] at s = {s:?}, a = {a:?}"));
             let fd = (system.constraint(&sp[..]) - system.constraint(&sm[..])) / (2.0 * h);
-            record(&mut items[5], error(fd, hs[j]), || format!("d h / d s[{j}] at s = {s:?}"));
+            record(&mut items[5], error(fd, hs[j]), hs[j], || format!("d h / d s[{j}] at s = {s:?}"));
         }
         for k in 0..m {
             let h = step(a[k]);
@@ -132,10 +139,10 @@ pub fn check_jacobians<S: System>(system: &S, points: &[Point]) -> Vec<CheckItem
             system.step(&s[..], &am[..], &xi[..], &mut fm[..]);
             for i in 0..n {
                 let e = error((fp[i] - fm[i]) / (2.0 * h), tr.fa[i * m + k]);
-                record(&mut items[1], e, || format!("d f[{i}] / d a[{k}] at s = {s:?}, a = {a:?}"));
+                record(&mut items[1], e, tr.fa[i * m + k], || format!("d f[{i}] / d a[{k}] at s = {s:?}, a = {a:?}"));
             }
             let fd = (system.reward(&s[..], &ap[..]) - system.reward(&s[..], &am[..])) / (2.0 * h);
-            record(&mut items[4], error(fd, ra[k]), || format!("d r / d a[{k}] at s = {s:?}, a = {a:?}"));
+            record(&mut items[4], error(fd, ra[k]), ra[k], || format!("d r / d a[{k}] at s = {s:?}, a = {a:?}"));
         }
         for l in 0..q {
             let h = step(xi[l]);
@@ -144,7 +151,9 @@ pub fn check_jacobians<S: System>(system: &S, points: &[Point]) -> Vec<CheckItem
             system.step(&s[..], &a[..], &xm[..], &mut fm[..]);
             for i in 0..n {
                 let e = error((fp[i] - fm[i]) / (2.0 * h), tr.fxi[i * q + l]);
-                record(&mut items[2], e, || format!("d f[{i}] / d xi[{l}] at s = {s:?}, a = {a:?}, xi = {xi:?}"));
+                record(&mut items[2], e, tr.fxi[i * q + l], || {
+                    format!("d f[{i}] / d xi[{l}] at s = {s:?}, a = {a:?}, xi = {xi:?}")
+                });
             }
         }
     }
@@ -200,7 +209,7 @@ pub fn check_rollout_gradients<S: System>(
             // One-sided differences carry an O(h) error, so they stand in
             // only when the central one is clearly spoiled by a kink.
             let e = if central > 1e-4 && one_sided < 1e-4 { one_sided } else { central };
-            record(&mut items[k], e, || format!("random direction {d}"));
+            record(&mut items[k], e, exact, || format!("random direction {d}"));
         }
     }
     Ok(items)
