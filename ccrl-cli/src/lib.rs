@@ -5,6 +5,7 @@
 pub mod bench;
 pub mod check;
 pub mod checkpoint;
+pub mod completeness;
 pub mod config;
 pub mod controller;
 pub mod files;
@@ -14,5 +15,6 @@ pub mod paired;
 pub mod plot;
 pub mod progress;
 pub mod run;
+pub mod slurm;
 pub mod suite;
 pub mod summary;

@@ -44,6 +44,8 @@ enum Command {
         /// GNU parallel or a job array), then the `report` command.
         #[arg(long)]
         list: bool,
+        #[command(flatten)]
+        slurm: ccrl_cli::slurm::SlurmArgs,
     },
     /// Rebuild tables and figures from the finished run folders in DIR.
     Report {
@@ -53,6 +55,9 @@ enum Command {
         /// [default: DIR/suite.ron if present].
         #[arg(long)]
         suite: Option<PathBuf>,
+        /// Exit non-zero unless every run of the suite has finished.
+        #[arg(long, requires = "suite")]
+        require_complete: bool,
     },
     /// Check a plant: every num-dual Jacobian and the whole-rollout gradient
     /// against finite differences; exits non-zero above tolerance.
@@ -101,8 +106,11 @@ fn main() -> ExitCode {
         Command::Run { experiment, out, force, resume: None, seed } => {
             run::run_with(&experiment.expect("clap requires it without --resume"), out, force, seed)
         }
-        Command::Suite { suite, out, list } => ccrl_cli::suite::suite(&suite, out, list),
-        Command::Report { dir, suite } => ccrl_cli::suite::report(&dir, suite.as_deref()),
+        Command::Suite { suite, out, slurm, .. } if slurm.slurm => ccrl_cli::slurm::write_suite(&suite, out, &slurm),
+        Command::Suite { suite, out, list, .. } => ccrl_cli::suite::suite(&suite, out, list),
+        Command::Report { dir, suite, require_complete } => {
+            ccrl_cli::suite::report_checked(&dir, suite.as_deref(), require_complete)
+        }
         Command::Eval { dir, trajectories } => run::eval(&dir, trajectories),
         Command::Bench { target, out, trajectories } => ccrl_cli::bench::bench(&target, out, trajectories).map(|_| ()),
         Command::Check { experiment, samples, directions } => {

@@ -3,6 +3,7 @@
 //! learning curves with min-max bands over seeds (its Fig. 4) and closed-loop
 //! state trajectories (its Fig. 5).
 
+use crate::completeness::Completeness;
 use crate::config::ExperimentConfig;
 use crate::controller::Controller;
 use crate::metrics;
@@ -82,13 +83,15 @@ impl SuiteConfig {
 }
 
 /// One planned run: the experiment with its seed and its folder.
-struct Planned {
-    experiment: PathBuf,
-    seed: u64,
-    out: PathBuf,
+pub(crate) struct Planned {
+    pub(crate) experiment: PathBuf,
+    pub(crate) seed: u64,
+    pub(crate) out: PathBuf,
 }
 
-fn plan(path: &Path, suite: &SuiteConfig, out: &Path) -> Result<Vec<Planned>> {
+/// Every run of the suite at `path` with its folder under `out`, in the
+/// order `suite`, `--list` and `--slurm` (its task ids) all use.
+pub(crate) fn plan(path: &Path, suite: &SuiteConfig, out: &Path) -> Result<Vec<Planned>> {
     let base = path.parent().unwrap_or(Path::new("."));
     let mut planned = Vec::new();
     for (i, r) in suite.runs.iter().enumerate() {
@@ -174,6 +177,17 @@ fn mean_std(x: &[f64]) -> (f64, f64) {
 /// `ccrl-cli report DIR`: rebuilds tables and figures from every finished
 /// run folder under `dir` (runs made elsewhere can be copied in).
 pub fn report(dir: &Path, suite_file: Option<&Path>) -> Result<()> {
+    report_checked(dir, suite_file, false)
+}
+
+/// [`report`], which with a suite file also lists the suite's runs that have
+/// not finished (in the tables and on stdout), and with `require_complete`
+/// fails when there are any.
+pub fn report_checked(dir: &Path, suite_file: Option<&Path>, require_complete: bool) -> Result<()> {
+    let status = match suite_file {
+        Some(f) => Some(Completeness::check(dir, f, &SuiteConfig::load(f).map_err(InputError)?).map_err(InputError)?),
+        None => None,
+    };
     let mut runs = Vec::new();
     let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
         .with_context(|| format!("cannot read {}", dir.display()))?
@@ -185,6 +199,9 @@ pub fn report(dir: &Path, suite_file: Option<&Path>) -> Result<()> {
         runs.push(load_run(p)?);
     }
     if runs.is_empty() {
+        if let Some(s) = &status {
+            eprint!("{}", s.markdown());
+        }
         return Err(InputError(anyhow::anyhow!(
             "{}: no finished run folders (with summary.json) found",
             dir.display()
@@ -250,6 +267,9 @@ pub fn report(dir: &Path, suite_file: Option<&Path>) -> Result<()> {
             std::fs::write(dir.join(file), more_csv)?;
         }
     }
+    if let Some(s) = &status {
+        md.push_str(&s.markdown());
+    }
     std::fs::write(dir.join("tables.md"), &md)?;
     std::fs::write(dir.join("tables.csv"), &csv)?;
 
@@ -259,6 +279,11 @@ pub fn report(dir: &Path, suite_file: Option<&Path>) -> Result<()> {
     }
     print!("{md}");
     eprintln!("wrote tables.md, tables.csv and the figures to {}", dir.display());
+    match status {
+        Some(s) if require_complete && !s.is_complete() => anyhow::bail!("--require-complete: {}", s.headline()),
+        Some(s) => eprintln!("{}", s.headline()),
+        None => {}
+    }
     Ok(())
 }
 
