@@ -204,7 +204,7 @@ fn submit(array: &Path, report: &Path, tasks: usize, after_report: bool) -> Resu
     let mut dependency = None;
     if tasks > 0 {
         let id = sbatch(&[array.as_os_str()])?;
-        eprintln!("submitted job array {id} ({tasks} tasks)");
+        eprintln!("submitted job array {id} ({tasks} task{})", if tasks == 1 { "" } else { "s" });
         println!("{id}");
         dependency = Some(format!("--dependency=afterany:{id}"));
     }

@@ -16,6 +16,8 @@
 # `N passed, N failed`.
 #
 # CCRL_SLURM_WAIT: seconds any one wait may take [default 1800].
+# CCRL_SLURM_KEEP=1: keep the work folder (runs, logs, slurm.conf) even when
+# every check passed.
 set -uo pipefail
 
 here=$(cd "$(dirname "$0")" && pwd)
@@ -57,14 +59,25 @@ finish() {
     for pid in "${started[@]}"; do
         kill "$pid" 2>/dev/null
     done
+    local alive=0
     for pid in "${started[@]}"; do
-        for _ in $(seq 50); do
+        for _ in $(seq 100); do
             kill -0 "$pid" 2>/dev/null || break
             sleep 0.2
         done
+        if kill -0 "$pid" 2>/dev/null; then
+            echo "daemon $pid did not stop on SIGTERM; killed" >&2
+            kill -KILL "$pid" 2>/dev/null
+            alive=1
+        fi
     done
+    [ "${#started[@]}" -gt 0 ] && check "the daemons this test started stopped" test "$alive" -eq 0
     if [ -n "$work" ]; then
-        if [ "$failed" -eq 0 ]; then rm -rf "$work"; else echo "kept $work for inspection"; fi
+        if [ "$failed" -eq 0 ] && [ -z "${CCRL_SLURM_KEEP:-}" ]; then
+            rm -rf "$work"
+        else
+            echo "kept $work for inspection"
+        fi
     fi
     echo "$passed passed, $failed failed"
     [ "$failed" -eq 0 ]
@@ -125,18 +138,28 @@ PartitionName=test Nodes=ALL Default=YES MaxTime=INFINITE State=UP
 EOF
 export SLURM_CONF=$work/slurm.conf
 
+# Records the pid a daemon wrote to $1 (it may write it after forking).
+record_pid() {
+    for _ in $(seq 50); do
+        [ -s "$1" ] && break
+        sleep 0.2
+    done
+    [ -s "$1" ] || die "no pid in $1"
+    started+=("$(cat "$1")")
+}
+
 # Reuse a munged that already answers; otherwise start one as user munge.
 if ! munge -n >/dev/null 2>&1; then
     mkdir -p /run/munge && chown munge:munge /run/munge
+    rm -f /run/munge/munged.pid
     runuser -u munge -- munged || die "munged did not start"
-    started+=("$(cat /run/munge/munged.pid)")
+    record_pid /run/munge/munged.pid
     munge -n >/dev/null || die "munged does not answer"
 fi
 slurmctld || die "slurmctld did not start (see $work/slurmctld.log)"
-started+=("$(cat "$work/slurmctld.pid")")
+record_pid "$work/slurmctld.pid"
 slurmd || die "slurmd did not start (see $work/slurmd.log)"
-for _ in $(seq 50); do [ -s "$work/slurmd.pid" ] && break; sleep 0.2; done
-started+=("$(cat "$work/slurmd.pid")")
+record_pid "$work/slurmd.pid"
 for _ in $(seq 60); do
     sinfo -h -o %T 2>/dev/null | grep -qx idle && break
     sleep 1
