@@ -125,6 +125,8 @@ enum Command {
         /// GNU parallel or a job array), then the `report` command.
         #[arg(long)]
         list: bool,
+        #[command(flatten)]
+        slurm: crate::slurm::SlurmArgs,
     },
     /// Rebuild tables and figures from the finished run folders in DIR.
     Report {
@@ -134,6 +136,9 @@ enum Command {
         /// [default: DIR/suite.ron if present].
         #[arg(long)]
         suite: Option<PathBuf>,
+        /// Exit non-zero unless every run of the suite has finished.
+        #[arg(long, requires = "suite")]
+        require_complete: bool,
     },
     /// Check a plant: every num-dual Jacobian and the whole-rollout gradient
     /// against finite differences; exits non-zero above tolerance.
@@ -181,8 +186,11 @@ fn execute(command: Command) -> ExitCode {
         Command::Run { experiment, out, force, resume: None, seed } => {
             run::run_with(&experiment.expect("clap requires it without --resume"), out, force, seed)
         }
-        Command::Suite { suite, out, list } => crate::suite::suite(&suite, out, list),
-        Command::Report { dir, suite } => crate::suite::report(&dir, suite.as_deref()),
+        Command::Suite { suite, out, slurm, .. } if slurm.slurm => crate::slurm::write_suite(&suite, out, &slurm),
+        Command::Suite { suite, out, list, .. } => crate::suite::suite(&suite, out, list),
+        Command::Report { dir, suite, require_complete } => {
+            crate::suite::report_checked(&dir, suite.as_deref(), require_complete)
+        }
         Command::Eval { dir, trajectories } => run::eval(&dir, trajectories),
         Command::Bench { target, out, trajectories } => crate::bench::bench(&target, out, trajectories).map(|_| ()),
         Command::Check { experiment, samples, directions } => {

@@ -7,6 +7,7 @@ pub mod app;
 pub mod bench;
 pub mod check;
 pub mod checkpoint;
+pub mod completeness;
 pub mod config;
 pub mod controller;
 pub mod files;
@@ -18,6 +19,7 @@ pub mod plant_registry;
 pub mod plot;
 pub mod progress;
 pub mod run;
+pub mod slurm;
 pub mod suite;
 pub mod summary;
 
