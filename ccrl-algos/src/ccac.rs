@@ -22,7 +22,7 @@
 use crate::executor::StopRule;
 use crate::network::{InputScaling, NetworkConfig};
 use crate::penalty::{PenaltyRule, Weighting};
-use crate::record::IterationRecord;
+use crate::record::{named, IterationRecord};
 use crate::trainer::Trainer;
 use crate::{Error, Result};
 use ccrl_core::adam::Adam;
@@ -306,11 +306,15 @@ impl<S: System> Trainer for Ccac<'_, S> {
         &self.name
     }
 
+    fn headline(&self) -> Option<(&'static str, &'static str)> {
+        Some(("penalty_weight", "w"))
+    }
+
     fn iteration(&self) -> u64 {
         self.iteration
     }
 
-    fn next_iter(&mut self, wall_seconds: f64) -> Result<IterationRecord> {
+    fn next_iter(&mut self) -> Result<IterationRecord> {
         let k = self.iteration;
         let (delta, weighting, penalty) = (self.config.delta, self.config.weighting, self.config.penalty.clone());
         let lambda = self.multiplier;
@@ -357,15 +361,17 @@ impl<S: System> Trainer for Ccac<'_, S> {
         self.multiplier = penalty.advance(lambda, delta, p_s);
         Ok(IterationRecord {
             iteration: k,
-            wall_seconds,
+            wall_seconds: 0.0,
             safe_probability: p_s,
             reward_objective: outcome.reward_objective,
             constraint_objective: outcome.constraint_objective,
-            penalty_factor: penalty.factor(k, lambda),
-            penalty_weight: w,
-            critic_loss: outcome.critic_loss,
-            actor_lr,
-            critic_lr,
+            values: named(&[
+                ("penalty_factor", penalty.factor(k, lambda)),
+                ("penalty_weight", w),
+                ("critic_loss", outcome.critic_loss),
+                ("actor_lr", actor_lr),
+                ("critic_lr", critic_lr),
+            ]),
             update_size: actor_change.max(critic_change),
         })
     }

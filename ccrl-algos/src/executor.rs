@@ -126,8 +126,15 @@ impl<'o, T: Trainer> Executor<'o, T> {
         if calm >= self.stop.window {
             reason = StopReason::Converged;
         }
+        // Observers see a resumed run whole, as if it had not stopped.
+        for r in &records {
+            for o in &mut self.observers {
+                o.observe_iter(r)?;
+            }
+        }
         while reason != StopReason::Converged && self.trainer.iteration() < self.stop.max_iterations {
-            let record = self.trainer.next_iter(offset + start.elapsed().as_secs_f64())?;
+            let mut record = self.trainer.next_iter()?;
+            record.wall_seconds = offset + start.elapsed().as_secs_f64();
             for o in &mut self.observers {
                 o.observe_iter(&record)?;
             }

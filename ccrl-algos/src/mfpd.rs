@@ -21,7 +21,7 @@
 
 use crate::executor::StopRule;
 use crate::network::NetworkConfig;
-use crate::record::IterationRecord;
+use crate::record::{named, relative_change, IterationRecord};
 use crate::trainer::Trainer;
 use crate::{Error, Result};
 use ccrl_core::adam::Adam;
@@ -437,11 +437,15 @@ impl<P: Simulator> Trainer for Mfpd<'_, P> {
         "MF-PD"
     }
 
+    fn headline(&self) -> Option<(&'static str, &'static str)> {
+        Some(("multiplier", "lambda"))
+    }
+
     fn iteration(&self) -> u64 {
         self.state.iteration
     }
 
-    fn next_iter(&mut self, wall_seconds: f64) -> Result<IterationRecord> {
+    fn next_iter(&mut self) -> Result<IterationRecord> {
         let k = self.state.iteration;
         let est = self.estimate(k)?;
         let finite = |what: &str, v: &[f64]| {
@@ -457,7 +461,11 @@ impl<P: Simulator> Trainer for Mfpd<'_, P> {
         finite("value gradients", &est.cost_value_gradient)?;
         let cfg = &self.config;
         let (actor_lr, value_lr) = (cfg.actor_lr.at(k), cfg.value_lr.at(k));
-        let before: Vec<f64> = self.state.actor.net.params().to_vec();
+        let before = [
+            self.state.actor.net.params().to_vec(),
+            self.state.reward_value.params().to_vec(),
+            self.state.cost_value.params().to_vec(),
+        ];
         let ascent: Vec<f64> = est.actor_gradient.iter().map(|g| -g).collect();
         let st = &mut self.state;
         st.actor_opt.descend(st.actor.net.params_mut(), &ascent, actor_lr);
@@ -465,21 +473,23 @@ impl<P: Simulator> Trainer for Mfpd<'_, P> {
         st.cost_value_opt.descend(st.cost_value.params_mut(), &est.cost_value_gradient, value_lr);
         st.multiplier = dual_step(st.multiplier, cfg.dual_lr, est.constraint_objective, cfg.delta);
         finite("actor parameters", st.actor.net.params())?;
-        let change: f64 = st.actor.net.params().iter().zip(&before).map(|(a, b)| (a - b) * (a - b)).sum::<f64>().sqrt();
-        let norm: f64 = before.iter().map(|b| b * b).sum::<f64>().sqrt();
+        let after = [st.actor.net.params(), st.reward_value.params(), st.cost_value.params()];
+        let update_size = before.iter().zip(after).map(|(b, a)| relative_change(b, a)).fold(0.0, f64::max);
         st.iteration += 1;
         Ok(IterationRecord {
             iteration: k,
-            wall_seconds,
+            wall_seconds: 0.0,
             safe_probability: est.safe_probability,
             reward_objective: est.reward_objective,
             constraint_objective: est.constraint_objective,
-            penalty_factor: cfg.dual_lr,
-            penalty_weight: st.multiplier,
-            critic_loss: est.reward_value_loss,
-            actor_lr,
-            critic_lr: value_lr,
-            update_size: change / norm.max(f64::MIN_POSITIVE),
+            values: named(&[
+                ("dual_lr", cfg.dual_lr),
+                ("multiplier", st.multiplier),
+                ("value_loss", est.reward_value_loss),
+                ("actor_lr", actor_lr),
+                ("value_lr", value_lr),
+            ]),
+            update_size,
         })
     }
 }

@@ -9,7 +9,13 @@ pub trait Trainer {
     fn name(&self) -> &str;
     /// Iterations done so far.
     fn iteration(&self) -> u64;
-    /// Performs one iteration and reports it; `wall_seconds` is the time
-    /// since training started, for the record.
-    fn next_iter(&mut self, wall_seconds: f64) -> Result<IterationRecord>;
+    /// Performs one iteration and reports it. The executor stamps the
+    /// record's `wall_seconds`.
+    fn next_iter(&mut self) -> Result<IterationRecord>;
+    /// The one method value a progress display shows next to `p_s` and
+    /// `J_r`: its column name and a short label (CCAC's penalty weight
+    /// `w`, MF-PD's multiplier `lambda`).
+    fn headline(&self) -> Option<(&'static str, &'static str)> {
+        None
+    }
 }

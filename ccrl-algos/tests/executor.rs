@@ -20,21 +20,17 @@ impl Trainer for Scripted {
     fn iteration(&self) -> u64 {
         self.k
     }
-    fn next_iter(&mut self, wall_seconds: f64) -> Result<IterationRecord> {
+    fn next_iter(&mut self) -> Result<IterationRecord> {
         if Some(self.k) == self.diverge_at {
             return Err(Error::Diverged { iteration: self.k, quantity: "actor gradient".into() });
         }
         let r = IterationRecord {
             iteration: self.k,
-            wall_seconds,
+            wall_seconds: 0.0,
             safe_probability: 0.9,
             reward_objective: 1.0,
             constraint_objective: 0.1,
-            penalty_factor: 1.0,
-            penalty_weight: 0.0,
-            critic_loss: 0.0,
-            actor_lr: 1e-3,
-            critic_lr: 1e-3,
+            values: ccrl_algos::record::named(&[("penalty_weight", 0.0)]),
             update_size: 0.5f64.powi(self.k as i32),
         };
         self.k += 1;

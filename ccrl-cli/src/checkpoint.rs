@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 /// Version of the checkpoint layout; bumped on incompatible changes.
-pub const FORMAT: u32 = 1;
+pub const FORMAT: u32 = 2;
 
 /// What a checkpoint file holds.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -126,11 +126,21 @@ impl<T: Saveable> Checkpoint<T> for CheckpointFile {
 /// Reads a checkpoint; a truncated or corrupted file is an error naming it.
 pub fn load(path: &Path) -> Result<CheckpointData> {
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    #[derive(Deserialize)]
+    struct Format {
+        format: u32,
+    }
+    // The format first, so an old checkpoint gets its own message.
+    if let Ok(Format { format }) = serde_json::from_str::<Format>(&text) {
+        if format != FORMAT {
+            anyhow::bail!(
+                "{}: checkpoint format {format} is not supported (expected {FORMAT}): it was written by another version of ccrl; run the experiment again with --force",
+                path.display()
+            );
+        }
+    }
     let data: CheckpointData = serde_json::from_str(&text)
         .with_context(|| format!("{} is not a valid checkpoint (truncated or corrupted?)", path.display()))?;
-    if data.format != FORMAT {
-        anyhow::bail!("{}: checkpoint format {} is not supported (expected {FORMAT})", path.display(), data.format);
-    }
     if data.records.len() as u64 != data.state.iteration() {
         anyhow::bail!(
             "{}: holds {} records for {} iterations (corrupted?)",

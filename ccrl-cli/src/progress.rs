@@ -4,17 +4,20 @@ use ccrl_algos::observer::{Observer, StopReason};
 use ccrl_algos::record::IterationRecord;
 use indicatif::{ProgressBar, ProgressStyle};
 
-/// Observer showing iteration, safe probability, reward estimate, penalty
-/// weight and ETA on standard error (hidden when it is not a terminal).
+/// Observer showing iteration, safe probability, reward estimate, the
+/// method's headline value and ETA on standard error (hidden when it is
+/// not a terminal).
 pub struct Progress {
     bar: ProgressBar,
     delta: f64,
+    headline: Option<(&'static str, &'static str)>,
 }
 
 impl Progress {
-    /// A bar for a run with threshold `1 - delta`.
-    pub fn new(delta: f64) -> Self {
-        Self { bar: ProgressBar::hidden(), delta }
+    /// A bar for a run with threshold `1 - delta`, showing the method value
+    /// `headline` (column name, label) too.
+    pub fn new(delta: f64, headline: Option<(&'static str, &'static str)>) -> Self {
+        Self { bar: ProgressBar::hidden(), delta, headline }
     }
 }
 
@@ -29,13 +32,12 @@ impl Observer for Progress {
     }
 
     fn observe_iter(&mut self, r: &IterationRecord) -> ccrl_algos::Result<()> {
-        self.bar.set_message(format!(
-            "p_s {:.4} (target {:.4})  J_r {:.2}  w {:.1}",
-            r.safe_probability,
-            1.0 - self.delta,
-            r.reward_objective,
-            r.penalty_weight
-        ));
+        let mut message =
+            format!("p_s {:.4} (target {:.4})  J_r {:.2}", r.safe_probability, 1.0 - self.delta, r.reward_objective);
+        if let Some(v) = self.headline.and_then(|(name, label)| r.value(name).map(|v| (label, v))) {
+            message.push_str(&format!("  {} {:.2}", v.0, v.1));
+        }
+        self.bar.set_message(message);
         self.bar.set_position(r.iteration + 1);
         Ok(())
     }

@@ -168,14 +168,12 @@ fn finish<S: Plant, T: Saveable>(
     records: Vec<IterationRecord>,
     elapsed: f64,
 ) -> Result<()> {
-    // The metrics file restarts from what the checkpoint holds: rows of
-    // iterations after it are redone.
+    // The metrics file restarts from what the checkpoint holds (the
+    // executor replays those records to it): rows of iterations after it
+    // are redone.
     let mut csv = MetricsCsv::create(&out.join(METRICS_FILE))?;
-    for r in &records {
-        ccrl_algos::observer::Observer::observe_iter(&mut csv, r)?;
-    }
     let mut saver = CheckpointFile::new(&out.join(CHECKPOINT_FILE), &config.name, config.seed);
-    let mut progress = Progress::new(config.algorithm.delta());
+    let mut progress = Progress::new(config.algorithm.delta(), trainer.headline());
     let stop = config.algorithm.stop().expect("trained methods have a stopping rule").clone();
     let outcome = Executor::new(trainer, stop)
         .resume(records, elapsed)
