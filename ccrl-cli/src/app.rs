@@ -165,6 +165,9 @@ enum Command {
         /// Closed-loop trajectories timed per method.
         #[arg(long, default_value_t = 20)]
         trajectories: usize,
+        /// Also time SMPC at this prediction horizon.
+        #[arg(long, default_value_t = 20)]
+        short_horizon: usize,
     },
     /// Re-evaluate the policy saved in a run folder and print the summary
     /// (and, at the experiment's own sample size, rewrite outcomes.csv).
@@ -192,7 +195,9 @@ fn execute(command: Command) -> ExitCode {
             crate::suite::report_checked(&dir, suite.as_deref(), require_complete)
         }
         Command::Eval { dir, trajectories } => run::eval(&dir, trajectories),
-        Command::Bench { target, out, trajectories } => crate::bench::bench(&target, out, trajectories).map(|_| ()),
+        Command::Bench { target, out, trajectories, short_horizon } => {
+            crate::bench::bench(&target, out, trajectories, Some(short_horizon)).map(|_| ())
+        }
         Command::Check { experiment, samples, directions } => {
             match crate::check::check(&experiment, samples, directions) {
                 Ok(outcome) if outcome.passed() => Ok(()),

@@ -113,7 +113,7 @@ fn targets(path: &Path) -> Result<(Vec<Target>, PathBuf)> {
         return Ok((out, path.to_path_buf()));
     }
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    if text.contains("runs:") {
+    if is_suite(&text) {
         let suite = SuiteConfig::load(path)?;
         let folder = Path::new("results").join(&suite.name);
         let base = path.parent().unwrap_or(Path::new("."));
@@ -141,6 +141,16 @@ fn targets(path: &Path) -> Result<(Vec<Target>, PathBuf)> {
     Ok((vec![Target { label: config.algorithm.name(), config, controller }], dir))
 }
 
+/// Whether RON `text` is a suite: a structure with a `runs` field. (An
+/// experiment, whose plant and method are named variants, does not read as
+/// a plain value at all.)
+fn is_suite(text: &str) -> bool {
+    match ron::from_str::<ron::Value>(text) {
+        Ok(ron::Value::Map(fields)) => fields.keys().any(|k| *k == ron::Value::String("runs".into())),
+        _ => false,
+    }
+}
+
 /// The controller of `config`, from the run folder `dir` if it trains.
 fn locate(config: &ExperimentConfig, dir: &Path) -> Result<Option<Box<dyn Deployed>>> {
     if !config.algorithm.trains() {
@@ -152,38 +162,47 @@ fn locate(config: &ExperimentConfig, dir: &Path) -> Result<Option<Box<dyn Deploy
     Ok(None)
 }
 
-/// `ccrl-cli bench TARGET [--out DIR] [--trajectories K]`.
-pub fn bench(path: &Path, out: Option<PathBuf>, trajectories: usize) -> Result<Vec<Timing>> {
+/// `ccrl-cli bench TARGET [--out DIR] [--trajectories K] [--short-horizon H]`:
+/// SMPC is also timed at prediction horizon `short_horizon` (the speed
+/// goals name H = 20) when given and different from the experiment's.
+pub fn bench(
+    path: &Path,
+    out: Option<PathBuf>,
+    trajectories: usize,
+    short_horizon: Option<usize>,
+) -> Result<Vec<Timing>> {
     if trajectories == 0 {
         return Err(InputError(anyhow::anyhow!("--trajectories: must be at least 1")).into());
+    }
+    if short_horizon == Some(0) {
+        return Err(InputError(anyhow::anyhow!("--short-horizon: must be at least 1")).into());
     }
     let (mut targets, default_out) = targets(path).map_err(InputError)?;
     if targets.is_empty() {
         return Err(InputError(anyhow::anyhow!("{}: nothing to time", path.display())).into());
     }
-    // SMPC is also timed at the short horizon the speed goals name.
     let mut extra = Vec::new();
     for t in &targets {
-        if let AlgorithmConfig::Smpc(c) = &t.config.algorithm {
-            if c.prediction_horizon != 20 {
+        if let (AlgorithmConfig::Smpc(c), Some(h)) = (&t.config.algorithm, short_horizon) {
+            if c.prediction_horizon != h {
                 let mut config = t.config.clone();
                 if let AlgorithmConfig::Smpc(c) = &mut config.algorithm {
-                    c.prediction_horizon = 20;
+                    c.prediction_horizon = h;
                 }
                 let controller = controller::deploy(&config, None)?;
-                extra.push(Target { label: "SMPC (H = 20)".into(), config, controller });
+                extra.push(Target { label: String::new(), config, controller });
             }
         }
     }
     targets.extend(extra);
     let mut timings = Vec::new();
     for t in &targets {
-        eprintln!("timing {} ({})", t.label, t.config.name);
-        let times = t.controller.time_steps(&t.config, trajectories)?;
         let label = match &t.config.algorithm {
-            AlgorithmConfig::Smpc(c) if t.label == "SMPC" => format!("SMPC (H = {})", c.prediction_horizon),
+            AlgorithmConfig::Smpc(c) => format!("SMPC (H = {})", c.prediction_horizon),
             _ => t.label.clone(),
         };
+        eprintln!("timing {label} ({})", t.config.name);
+        let times = t.controller.time_steps(&t.config, trajectories)?;
         timings.push(summarise(label, 1.0 - t.config.algorithm.delta(), times));
     }
     let out = out.unwrap_or(default_out);
@@ -210,4 +229,18 @@ pub fn bench(path: &Path, out: Option<PathBuf>, trajectories: usize) -> Result<V
     print!("{md}");
     eprintln!("wrote compute_time.md and compute_time.csv to {}", out.display());
     Ok(timings)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::is_suite;
+
+    #[test]
+    fn suites_are_told_from_experiments_by_structure_not_text() {
+        let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../experiments");
+        assert!(is_suite(&std::fs::read_to_string(root.join("paper_suite.ron")).unwrap()));
+        let experiment = std::fs::read_to_string(root.join("car_following_ccac_90.ron")).unwrap();
+        assert!(!is_suite(&experiment));
+        assert!(!is_suite(&format!("// runs: in a comment\n{experiment}")));
+    }
 }
