@@ -37,16 +37,16 @@ impl MetricsCsv {
     }
 
     fn write(&mut self, r: &IterationRecord) -> std::result::Result<(), String> {
-        let names: Vec<String> = r.values.iter().map(|v| v.name.clone()).collect();
+        let names = || r.values.iter().map(|v| v.name.as_str());
         match &self.names {
             None => {
-                let header: Vec<&str> =
-                    LEADING.iter().copied().chain(names.iter().map(String::as_str)).chain([TRAILING]).collect();
+                let header: Vec<&str> = LEADING.iter().copied().chain(names()).chain([TRAILING]).collect();
                 writeln!(self.out, "{}", header.join(",")).map_err(|e| e.to_string())?;
-                self.names = Some(names);
+                self.names = Some(names().map(String::from).collect());
             }
-            Some(known) if *known != names => {
-                return Err(format!("iteration {} reports values {names:?}, the header has {known:?}", r.iteration));
+            Some(known) if !known.iter().map(String::as_str).eq(names()) => {
+                let got: Vec<&str> = names().collect();
+                return Err(format!("iteration {} reports values {got:?}, the header has {known:?}", r.iteration));
             }
             Some(_) => {}
         }
