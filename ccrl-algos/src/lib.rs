@@ -11,6 +11,10 @@
 //! - [`lagrangian`]: the PI-controlled multiplier of CCAC-PI.
 //! - [`mfpd`]: the model-free primal-dual baseline (MF-PD).
 //!
+//! [`method`] is how a front end sees any of them: settings checked once
+//! into a value that builds its trainer and its deployed controller and
+//! owns its checkpoint state; [`methods`] holds the shipped ones.
+//!
 //! Online safety controllers, behind the same [`ccrl_core::policy::Policy`]
 //! interface as a learned policy:
 //!
@@ -26,6 +30,8 @@ pub mod controller_stats;
 pub mod error;
 pub mod executor;
 pub mod lagrangian;
+pub mod method;
+pub mod methods;
 pub mod mfpd;
 pub mod network;
 pub mod observer;

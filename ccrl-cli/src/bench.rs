@@ -11,6 +11,9 @@ use crate::controller::{self, Deployed};
 use crate::run::InputError;
 use crate::suite::SuiteConfig;
 use anyhow::{Context, Result};
+use ccrl_algos::method::Method;
+use ccrl_algos::methods::smpc::SmpcMethod;
+use ccrl_algos::smpc::SmpcConfig;
 use ccrl_core::policy::Policy;
 use ccrl_core::rng::{stream, Purpose};
 use ccrl_core::System;
@@ -183,12 +186,13 @@ pub fn bench(
     }
     let mut extra = Vec::new();
     for t in &targets {
-        if let (AlgorithmConfig::Smpc(c), Some(h)) = (&t.config.algorithm, short_horizon) {
-            if c.prediction_horizon != h {
-                let mut config = t.config.clone();
-                if let AlgorithmConfig::Smpc(c) = &mut config.algorithm {
-                    c.prediction_horizon = h;
-                }
+        if let (AlgorithmConfig::Smpc(smpc), Some(h)) = (&t.config.algorithm, short_horizon) {
+            if smpc.config().prediction_horizon != h {
+                let short = SmpcConfig { prediction_horizon: h, ..smpc.config().clone() };
+                let config = ExperimentConfig {
+                    algorithm: AlgorithmConfig::Smpc(SmpcMethod::check(short, "--short-horizon")?),
+                    ..t.config.clone()
+                };
                 let controller = controller::deploy(&config, None)?;
                 extra.push(Target { label: String::new(), config, controller });
             }
@@ -198,7 +202,7 @@ pub fn bench(
     let mut timings = Vec::new();
     for t in &targets {
         let label = match &t.config.algorithm {
-            AlgorithmConfig::Smpc(c) => format!("SMPC (H = {})", c.prediction_horizon),
+            AlgorithmConfig::Smpc(c) => format!("SMPC (H = {})", c.config().prediction_horizon),
             _ => t.label.clone(),
         };
         eprintln!("timing {label} ({})", t.config.name);

@@ -3,9 +3,10 @@
 //! num-dual Jacobian and the whole-rollout gradient with finite
 //! differences.
 
-use crate::config::{AlgorithmConfig, ExperimentConfig};
+use crate::config::ExperimentConfig;
 use crate::run::InputError;
 use anyhow::Result;
+use ccrl_algos::method::CheckSetup;
 use ccrl_algos::network::NetworkConfig;
 use ccrl_core::activation::Activation;
 use ccrl_core::check::{check_jacobians, check_rollout_gradients, sample_points, CheckItem};
@@ -58,22 +59,9 @@ pub(crate) fn check_on<S: Plant>(
     samples: usize,
     directions: usize,
 ) -> Result<CheckOutcome> {
-    let (actor_net, critic_net, trajectories, horizon, gamma, eta) = match &config.algorithm {
-        AlgorithmConfig::Ccac(c) => (c.actor.clone(), c.critic.clone(), c.trajectories, c.horizon, c.gamma, c.eta),
-        // A model-free experiment uses no model gradient, but its plant can be
-        // checked all the same, with CCAC's smoothing constant.
-        AlgorithmConfig::Mfpd(c) => (c.actor.clone(), c.value.clone(), c.trajectories, c.horizon, c.gamma, 10.0),
-        AlgorithmConfig::Shield(s) => {
-            let c = &s.policy;
-            (c.actor.clone(), c.critic.clone(), c.trajectories, c.horizon, c.gamma, c.eta)
-        }
-        // SMPC uses the Jacobians through its tube; check them with
-        // networks of the default shape.
-        AlgorithmConfig::Smpc(c) => {
-            let net = NetworkConfig { hidden: vec![64, 64], activation: Activation::Tanh };
-            (net.clone(), net, 256, c.horizon, c.gamma, 10.0)
-        }
-    };
+    let info = config.algorithm.info();
+    let CheckSetup { actor: actor_net, critic: critic_net, trajectories, eta } = info.check_setup();
+    let (horizon, gamma) = (info.horizon(), info.gamma());
     let (n, m) = (system.state_dim(), system.action_dim());
     // Networks of the experiment's shapes but with tanh activations: the
     // rollout objective is then smooth, so finite differences measure the

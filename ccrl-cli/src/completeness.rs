@@ -130,8 +130,8 @@ fn checkpoint_note(dir: &Path) -> Option<String> {
         .ok()
         .and_then(|c| c.algorithm.stop().map(|s| s.max_iterations))
         .map_or(String::new(), |n| format!(" of {n}"));
-    Some(match checkpoint::load(&file) {
-        Ok(data) => format!("checkpoint at iteration {}{budget}", data.state.iteration()),
+    Some(match checkpoint::load_header(&file) {
+        Ok(data) => format!("checkpoint at iteration {}{budget}", data.iteration()),
         Err(e) => format!("checkpoint unreadable ({e:#})"),
     })
 }

@@ -2,12 +2,12 @@
 
 use crate::plant_registry::PlantSpec;
 use anyhow::{Context, Result};
-use ccrl_algos::ccac::CcacConfig;
 use ccrl_algos::ccac_pi::CcacPiConfig;
-use ccrl_algos::mfpd::MfpdConfig;
-use ccrl_algos::penalty::PenaltyRule;
-use ccrl_algos::shield::ShieldConfig;
-use ccrl_algos::smpc::SmpcConfig;
+use ccrl_algos::method::{Method, MethodInfo};
+use ccrl_algos::methods::ccac::CcacMethod;
+use ccrl_algos::methods::mfpd::MfpdMethod;
+use ccrl_algos::methods::shield::ShieldMethod;
+use ccrl_algos::methods::smpc::SmpcMethod;
 use ccrl_core::initial::InitialDistribution;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -41,131 +41,121 @@ fn default_checkpoint_every() -> u64 {
     50
 }
 
-/// The algorithm and its settings.
-///
-/// A preset (`CcacPi`) is expanded into the configuration it stands for as
-/// the file is read, so the saved `experiment.ron` lists every setting.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(from = "AlgorithmFile")]
-pub enum AlgorithmConfig {
-    /// Model-based actor-critic: CCAC with `penalty: Adaptive(..)`, the FWP
-    /// baseline with `penalty: Fixed(w)`.
-    Ccac(CcacConfig),
+/// The name experiment files give the method in messages.
+const ALGORITHM_FIELD: &str = "algorithm";
+
+/// Work a front end does with the experiment's method, compiled for the
+/// method's type: [`AlgorithmConfig::visit`] calls it with the method.
+pub trait MethodVisitor {
+    /// What the work returns.
+    type Output;
+    /// Does the work with `method`.
+    fn visit<M: Method>(self, method: &M) -> Self::Output;
+}
+
+/// Declares the experiment schema's methods in one list: the checked
+/// [`AlgorithmConfig`], the file form it is read from (presets included),
+/// and the two ways to reach the method ([`AlgorithmConfig::info`],
+/// [`AlgorithmConfig::visit`]). A new method is one more entry.
+macro_rules! methods {
+    (
+        methods: { $( $(#[$doc:meta])* $variant:ident($method:ty), )* }
+        presets: { $( $(#[$pdoc:meta])* $preset:ident($pconfig:ty) => $target:ident, )* }
+    ) => {
+        /// The algorithm, checked as the file is read.
+        ///
+        /// A preset (`CcacPi`) is expanded into the configuration it stands
+        /// for, so the saved `experiment.ron` lists every setting.
+        #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+        #[serde(try_from = "AlgorithmFile")]
+        pub enum AlgorithmConfig {
+            $( $(#[$doc])* $variant($method), )*
+        }
+
+        /// [`AlgorithmConfig`] as a file may write it, presets included.
+        #[derive(Deserialize)]
+        enum AlgorithmFile {
+            $( $variant(<$method as Method>::Config), )*
+            $( $(#[$pdoc])* $preset($pconfig), )*
+        }
+
+        impl TryFrom<AlgorithmFile> for AlgorithmConfig {
+            type Error = ccrl_algos::Error;
+            fn try_from(file: AlgorithmFile) -> Result<Self, Self::Error> {
+                Ok(match file {
+                    $( AlgorithmFile::$variant(c) => Self::$variant(<$method>::check(c, ALGORITHM_FIELD)?), )*
+                    $( AlgorithmFile::$preset(p) => Self::$target(Method::check(p.into(), ALGORITHM_FIELD)?), )*
+                })
+            }
+        }
+
+        impl AlgorithmConfig {
+            /// The method's plant-independent facts.
+            pub fn info(&self) -> &dyn MethodInfo {
+                match self {
+                    $( Self::$variant(m) => m, )*
+                }
+            }
+
+            /// Runs `visitor` with the method, compiled for its type.
+            pub fn visit<V: MethodVisitor>(&self, visitor: V) -> V::Output {
+                match self {
+                    $( Self::$variant(m) => visitor.visit(m), )*
+                }
+            }
+        }
+    };
+}
+
+methods! {
+    methods: {
+    /// Model-based actor-critic: CCAC with `penalty: Adaptive(..)` or
+    /// `Lagrangian(..)`, the FWP baseline with `penalty: Fixed(w)`.
+    Ccac(CcacMethod),
     /// The model-free primal-dual baseline.
-    Mfpd(MfpdConfig),
+    Mfpd(MfpdMethod),
     /// Stochastic-tube model predictive control: no training, a QP per step.
-    Smpc(SmpcConfig),
+    Smpc(SmpcMethod),
     /// Safety shielding: an unconstrained policy trained by the model-based
     /// trainer, projected each step onto the actions a backup keeps safe.
-    Shield(ShieldExperiment),
-}
-
-/// [`AlgorithmConfig`] as a file may write it, presets included.
-#[derive(Deserialize)]
-enum AlgorithmFile {
-    Ccac(CcacConfig),
-    /// CCAC-PI with its defaults; any field may be given.
-    CcacPi(CcacPiConfig),
-    Mfpd(MfpdConfig),
-    Smpc(SmpcConfig),
-    Shield(ShieldExperiment),
-}
-
-impl From<AlgorithmFile> for AlgorithmConfig {
-    fn from(file: AlgorithmFile) -> Self {
-        match file {
-            AlgorithmFile::Ccac(c) => AlgorithmConfig::Ccac(c),
-            AlgorithmFile::CcacPi(p) => AlgorithmConfig::Ccac(p.into()),
-            AlgorithmFile::Mfpd(c) => AlgorithmConfig::Mfpd(c),
-            AlgorithmFile::Smpc(c) => AlgorithmConfig::Smpc(c),
-            AlgorithmFile::Shield(c) => AlgorithmConfig::Shield(c),
-        }
+    Shield(ShieldMethod),
     }
-}
-
-/// The shielding method: how its unconstrained policy is trained and how
-/// it is shielded.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ShieldExperiment {
-    /// The model-based trainer's settings; its penalty must be `Fixed(0.0)`
-    /// (the policy ignores the constraint, the shield enforces it). Its
-    /// `delta` is the shield's risk.
-    pub policy: CcacConfig,
-    /// The projection.
-    #[serde(default)]
-    pub shield: ShieldConfig,
-    /// A constant backup action; by default the action bound that most
-    /// reduces `h` from the centre of the initial distribution (full
-    /// braking on car-following).
-    #[serde(default)]
-    pub backup: Option<Vec<f64>>,
+    presets: {
+        /// CCAC-PI with its defaults; any field may be given.
+        CcacPi(CcacPiConfig) => Ccac,
+    }
 }
 
 impl AlgorithmConfig {
     /// The name reports use (`CCAC`, `FWP-20`, `MF-PD`).
     pub fn name(&self) -> String {
-        match self {
-            AlgorithmConfig::Ccac(c) => c.penalty.method_name(),
-            AlgorithmConfig::Mfpd(_) => "MF-PD".into(),
-            AlgorithmConfig::Smpc(_) => "SMPC".into(),
-            AlgorithmConfig::Shield(_) => "shielding".into(),
-        }
+        self.info().name()
     }
 
     /// Whether the method trains a network (all but SMPC).
     pub fn trains(&self) -> bool {
-        !matches!(self, AlgorithmConfig::Smpc(_))
+        self.info().training().is_some()
     }
 
     /// `delta` of the chance constraint.
     pub fn delta(&self) -> f64 {
-        match self {
-            AlgorithmConfig::Ccac(c) => c.delta,
-            AlgorithmConfig::Mfpd(c) => c.delta,
-            AlgorithmConfig::Smpc(c) => c.delta,
-            AlgorithmConfig::Shield(c) => c.policy.delta,
-        }
+        self.info().delta()
     }
 
     /// Constraint horizon `N`.
     pub fn horizon(&self) -> usize {
-        match self {
-            AlgorithmConfig::Ccac(c) => c.horizon,
-            AlgorithmConfig::Mfpd(c) => c.horizon,
-            AlgorithmConfig::Smpc(c) => c.horizon,
-            AlgorithmConfig::Shield(c) => c.policy.horizon,
-        }
+        self.info().horizon()
     }
 
     /// Discount factor.
     pub fn gamma(&self) -> f64 {
-        match self {
-            AlgorithmConfig::Ccac(c) => c.gamma,
-            AlgorithmConfig::Mfpd(c) => c.gamma,
-            AlgorithmConfig::Smpc(c) => c.gamma,
-            AlgorithmConfig::Shield(c) => c.policy.gamma,
-        }
+        self.info().gamma()
     }
 
-    /// Trajectories per training iteration (`None` for SMPC).
-    pub fn training_trajectories(&self) -> Option<usize> {
-        match self {
-            AlgorithmConfig::Ccac(c) => Some(c.trajectories),
-            AlgorithmConfig::Mfpd(c) => Some(c.trajectories),
-            AlgorithmConfig::Smpc(_) => None,
-            AlgorithmConfig::Shield(c) => Some(c.policy.trajectories),
-        }
-    }
-
-    /// The stopping rule of training (`None` for SMPC, which does not train).
+    /// The stopping rule of training (`None` for a method that does not
+    /// train).
     pub fn stop(&self) -> Option<&ccrl_algos::executor::StopRule> {
-        match self {
-            AlgorithmConfig::Ccac(c) => Some(&c.stop),
-            AlgorithmConfig::Mfpd(c) => Some(&c.stop),
-            AlgorithmConfig::Smpc(_) => None,
-            AlgorithmConfig::Shield(c) => Some(&c.policy.stop),
-        }
+        self.info().training().map(|t| &t.stop)
     }
 }
 
@@ -216,28 +206,7 @@ impl ExperimentConfig {
         }
         let system = self.system.commands().context("system")?;
         self.initial.validate(system.state_dim()).context("initial")?;
-        match &self.algorithm {
-            AlgorithmConfig::Ccac(c) => c.validate("algorithm")?,
-            AlgorithmConfig::Mfpd(c) => c.validate("algorithm")?,
-            AlgorithmConfig::Smpc(c) => c.validate("algorithm")?,
-            AlgorithmConfig::Shield(c) => {
-                c.policy.validate("algorithm.policy")?;
-                if c.policy.penalty != PenaltyRule::Fixed(0.0) {
-                    anyhow::bail!(
-                        "algorithm.policy.penalty: the shielded policy is trained without the constraint; use Fixed(0.0)"
-                    );
-                }
-                c.shield.validate("algorithm.shield")?;
-                if let Some(b) = &c.backup {
-                    if !system.action_bounds().contains(b) {
-                        anyhow::bail!(
-                            "algorithm.backup: {b:?} must have {} components inside the action bounds",
-                            system.action_dim()
-                        );
-                    }
-                }
-            }
-        }
+        self.algorithm.info().check_plant(system.action_bounds(), ALGORITHM_FIELD)?;
         let e = &self.evaluation;
         for (field, v) in [
             ("evaluation.trajectories", e.trajectories),

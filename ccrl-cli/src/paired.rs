@@ -14,7 +14,7 @@
 //! that buys its average safety by over-protecting easy starts shows it
 //! here.
 
-use crate::config::{AlgorithmConfig, ExperimentConfig};
+use crate::config::ExperimentConfig;
 use crate::controller::Deployed;
 use crate::outcomes::{self, EvaluationSamples, OUTCOMES_FILE};
 use crate::run::evaluation_settings;
@@ -45,7 +45,7 @@ fn cost(s: &Settings) -> usize {
 }
 
 fn is_online(config: &ExperimentConfig) -> bool {
-    matches!(config.algorithm, AlgorithmConfig::Smpc(_) | AlgorithmConfig::Shield(_))
+    config.algorithm.info().online()
 }
 
 /// The run's evaluation on `settings`: its own `outcomes.csv` when those are

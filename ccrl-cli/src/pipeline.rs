@@ -7,9 +7,8 @@
 //! that plant type.
 
 use crate::check::{self, CheckOutcome};
-use crate::checkpoint::CheckpointData;
 use crate::config::ExperimentConfig;
-use crate::controller::{Deployed, OnPlant};
+use crate::controller::{DeployOn, Deployed};
 use anyhow::Result;
 use ccrl_core::bounds::ActionBounds;
 use ccrl_core::initial::InitialDistribution;
@@ -32,9 +31,9 @@ pub trait PlantCommands: Send + Sync {
     fn noise_dim(&self) -> usize;
     /// The action box.
     fn action_bounds(&self) -> &ActionBounds;
-    /// Trains `config`'s method (from `resume` if given), evaluates it and
-    /// writes every output into `out`.
-    fn train(&self, config: &ExperimentConfig, out: &Path, resume: Option<CheckpointData>) -> Result<()>;
+    /// Trains `config`'s method (from the checkpoint in `out` if `resume`),
+    /// evaluates it and writes every output into `out`.
+    fn train(&self, config: &ExperimentConfig, out: &Path, resume: bool) -> Result<()>;
     /// Compares the plant's Jacobians and the rollout gradient with finite
     /// differences (`ccrl-cli check`).
     fn check(
@@ -78,7 +77,7 @@ impl<P: Plant> PlantCommands for Built<P> {
     fn action_bounds(&self) -> &ActionBounds {
         self.plant.action_bounds()
     }
-    fn train(&self, config: &ExperimentConfig, out: &Path, resume: Option<CheckpointData>) -> Result<()> {
+    fn train(&self, config: &ExperimentConfig, out: &Path, resume: bool) -> Result<()> {
         crate::run::train_on(&self.plant, config, out, resume)
     }
     fn check(
@@ -102,6 +101,6 @@ impl<P: Plant> PlantCommands for Built<P> {
         unsafe_starts as f64 / samples.max(1) as f64
     }
     fn deploy(&self, config: &ExperimentConfig, actor: Option<Actor>) -> Result<Box<dyn Deployed>> {
-        Ok(Box::new(OnPlant::new(&self.plant, config, actor)?))
+        config.algorithm.visit(DeployOn { system: &self.plant, initial: &config.initial, actor })
     }
 }

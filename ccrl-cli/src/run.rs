@@ -1,7 +1,7 @@
 //! The `run` and `eval` commands.
 
-use crate::checkpoint::{self, CheckpointData, CheckpointFile, Saveable, TrainerState};
-use crate::config::{AlgorithmConfig, ExperimentConfig};
+use crate::checkpoint::{self, CheckpointFile};
+use crate::config::{ExperimentConfig, MethodVisitor};
 use crate::controller::{self, Deployed, POLICY_FILE};
 use crate::files::{write_atomic, write_json};
 use crate::metrics::MetricsCsv;
@@ -10,9 +10,8 @@ use crate::plot::{draw_panels, Panel, Series};
 use crate::progress::Progress;
 use crate::summary::Summary;
 use anyhow::{Context, Result};
-use ccrl_algos::ccac::Ccac;
 use ccrl_algos::executor::Executor;
-use ccrl_algos::mfpd::Mfpd;
+use ccrl_algos::method::{Method, MethodTrainer};
 use ccrl_algos::observer::StopReason;
 use ccrl_algos::record::IterationRecord;
 use ccrl_core::evaluation::{simulate_sample, RewardEstimate, SafetyEstimate, SimulationSettings};
@@ -75,7 +74,7 @@ pub fn run_with(path: &Path, out: Option<PathBuf>, force: bool, seed: Option<u64
         return evaluate_online(&config, &out);
     }
     eprintln!("training {} ({}) -> {}", config.name, config.algorithm.name(), out.display());
-    train(&config, &out, None)
+    train(&config, &out, false)
 }
 
 /// `ccrl-cli run --resume DIR`: continues the run in `dir` from its
@@ -85,7 +84,7 @@ pub fn resume(dir: &Path) -> Result<()> {
     if dir.join(SUMMARY_FILE).exists() {
         return Err(InputError(anyhow::anyhow!("{} holds a finished run: nothing to resume", dir.display())).into());
     }
-    let data = checkpoint::load(&dir.join(CHECKPOINT_FILE)).map_err(InputError)?;
+    let data = checkpoint::load_header(&dir.join(CHECKPOINT_FILE)).map_err(InputError)?;
     if data.experiment != config.name || data.seed != config.seed {
         return Err(InputError(anyhow::anyhow!(
             "{}: checkpoint of {:?} (seed {}) does not belong to experiment {:?} (seed {})",
@@ -97,53 +96,47 @@ pub fn resume(dir: &Path) -> Result<()> {
         ))
         .into());
     }
-    eprintln!("resuming {} at iteration {} -> {}", config.name, data.state.iteration(), dir.display());
-    train(&config, dir, Some(data))
+    eprintln!("resuming {} at iteration {} -> {}", config.name, data.iteration(), dir.display());
+    train(&config, dir, true)
 }
 
-/// Trains (from scratch or from a checkpoint), evaluates and writes every
-/// output into `out`, on the experiment's plant.
-fn train(config: &ExperimentConfig, out: &Path, resume: Option<CheckpointData>) -> Result<()> {
+/// Trains (from scratch, or from the checkpoint in `out` if `resume`),
+/// evaluates and writes every output into `out`, on the experiment's plant.
+fn train(config: &ExperimentConfig, out: &Path, resume: bool) -> Result<()> {
     config.system.commands().map_err(|e| InputError(e.into()))?.train(config, out, resume)
 }
 
-/// [`train`] on plant type `S`.
-pub(crate) fn train_on<S: Plant>(
-    system: &S,
-    config: &ExperimentConfig,
-    out: &Path,
-    resume: Option<CheckpointData>,
-) -> Result<()> {
-    let (records, elapsed, state) = match resume {
-        None => (Vec::new(), 0.0, None),
-        Some(d) => (d.records, d.elapsed_seconds, Some(d.state)),
-    };
-    let misfit =
-        |e: ccrl_algos::Error| InputError(anyhow::Error::from(e).context("checkpoint does not fit the experiment"));
-    let wrong_kind =
-        || InputError(anyhow::anyhow!("checkpoint was written by another algorithm than the experiment's"));
-    match &config.algorithm {
-        AlgorithmConfig::Ccac(c) | AlgorithmConfig::Shield(crate::config::ShieldExperiment { policy: c, .. }) => {
-            let trainer = match state {
-                None => Ccac::new(system, &config.initial, c.clone(), config.seed).map_err(|e| InputError(e.into()))?,
-                Some(TrainerState::Ccac(s)) => {
-                    Ccac::from_state(system, &config.initial, c.clone(), config.seed, s).map_err(misfit)?
-                }
-                Some(_) => return Err(wrong_kind().into()),
-            };
-            finish(system, config, out, trainer, records, elapsed)
-        }
-        AlgorithmConfig::Mfpd(c) => {
-            let trainer = match state {
-                None => Mfpd::new(system, &config.initial, c.clone(), config.seed).map_err(|e| InputError(e.into()))?,
-                Some(TrainerState::Mfpd(s)) => {
-                    Mfpd::from_state(system, &config.initial, c.clone(), config.seed, s).map_err(misfit)?
-                }
-                Some(_) => return Err(wrong_kind().into()),
-            };
-            finish(system, config, out, trainer, records, elapsed)
-        }
-        AlgorithmConfig::Smpc(_) => Err(InputError(anyhow::anyhow!("SMPC does not train: nothing to resume")).into()),
+/// [`train`] on plant type `S`: the experiment's method is trained by
+/// [`TrainOn`].
+pub(crate) fn train_on<S: Plant>(system: &S, config: &ExperimentConfig, out: &Path, resume: bool) -> Result<()> {
+    config.algorithm.visit(TrainOn { system, config, out, resume })
+}
+
+/// Training a method of any type on plant `S`.
+struct TrainOn<'a, S> {
+    system: &'a S,
+    config: &'a ExperimentConfig,
+    out: &'a Path,
+    resume: bool,
+}
+
+impl<S: Plant> MethodVisitor for TrainOn<'_, S> {
+    type Output = Result<()>;
+
+    fn visit<M: Method>(self, method: &M) -> Result<()> {
+        let (config, out) = (self.config, self.out);
+        let (records, elapsed, state) = if self.resume {
+            let data = checkpoint::load::<M::State>(&out.join(CHECKPOINT_FILE)).map_err(InputError)?;
+            (data.records, data.elapsed_seconds, Some(data.state.0))
+        } else {
+            (Vec::new(), 0.0, None)
+        };
+        let resumed = state.is_some();
+        let trainer = method.trainer(self.system, &config.initial, config.seed, state).map_err(|e| {
+            let e = anyhow::Error::from(e);
+            InputError(if resumed { e.context("checkpoint does not fit the experiment") } else { e })
+        })?;
+        finish(self.system, method, config, out, trainer, records, elapsed)
     }
 }
 
@@ -160,8 +153,9 @@ fn evaluate_online(config: &ExperimentConfig, out: &Path) -> Result<()> {
 
 /// Runs `trainer` to its stopping rule with progress, metrics and
 /// checkpoints, then saves, evaluates and plots.
-fn finish<S: Plant, T: Saveable>(
+fn finish<S: Plant, M: Method, T: MethodTrainer>(
     system: &S,
+    method: &M,
     config: &ExperimentConfig,
     out: &Path,
     trainer: T,
@@ -174,7 +168,10 @@ fn finish<S: Plant, T: Saveable>(
     let mut csv = MetricsCsv::create(&out.join(METRICS_FILE))?;
     let mut saver = CheckpointFile::new(&out.join(CHECKPOINT_FILE), &config.name, config.seed);
     let mut progress = Progress::new(config.algorithm.delta(), trainer.headline());
-    let stop = config.algorithm.stop().expect("trained methods have a stopping rule").clone();
+    let stop = match method.training() {
+        Some(t) => t.stop.clone(),
+        None => return Err(InputError(anyhow::anyhow!("{} does not train", method.name())).into()),
+    };
     let outcome = Executor::new(trainer, stop)
         .resume(records, elapsed)
         .add_observer(&mut progress)
@@ -192,7 +189,7 @@ fn finish<S: Plant, T: Saveable>(
         StopReason::MaxIterations => "max_iterations",
         StopReason::Converged => "converged",
     };
-    let controller = crate::controller::OnPlant::new(system, config, Some(actor))?;
+    let controller = crate::controller::OnPlant::new(system, method, &config.initial, Some(actor))?;
     let (summary, samples) = evaluate(config, &controller, &outcome.records, reason, outcome.wall_seconds, None)?;
     write_outcomes(config, out, &samples)?;
     plot_run(config, &outcome.records, out)?;
@@ -256,10 +253,9 @@ pub fn experiment_notes(config: &ExperimentConfig) -> Result<Vec<String>> {
         }
         notes.push(note);
     }
-    // The shield's policy trains without the constraint: its failures do
-    // not steer anything.
-    let constrained = !matches!(config.algorithm, crate::config::AlgorithmConfig::Shield(_));
-    if let Some(m) = config.algorithm.training_trajectories().filter(|_| constrained) {
+    // A policy trained without the constraint (the shield's) is not
+    // steered by its failures.
+    if let Some(m) = config.algorithm.info().training().filter(|t| t.constrained).map(|t| t.trajectories) {
         let expected = m as f64 * delta;
         if expected < MIN_EXPECTED_FAILURES {
             notes.push(format!(

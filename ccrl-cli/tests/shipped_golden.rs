@@ -13,6 +13,9 @@
 
 mod common;
 
+use ccrl_algos::executor::StopRule;
+use ccrl_algos::method::Method;
+use ccrl_algos::methods::{ccac::CcacMethod, mfpd::MfpdMethod, shield::ShieldMethod};
 use ccrl_cli::config::{AlgorithmConfig, ExperimentConfig};
 use common::{bin, temp_dir};
 use serde_json::{json, Value};
@@ -63,26 +66,32 @@ fn shipped() -> Vec<PathBuf> {
 /// The experiment cut down to seconds: few iterations and trajectories,
 /// small evaluation samples; every other setting as shipped.
 fn shorten(mut c: ExperimentConfig) -> ExperimentConfig {
-    let short_stop = |s: &mut ccrl_algos::executor::StopRule| {
+    let short_stop = |s: &mut StopRule| {
         s.max_iterations = 4;
         s.tolerance = None;
     };
-    match &mut c.algorithm {
-        AlgorithmConfig::Ccac(a) => {
+    let online = c.algorithm.info().online();
+    c.algorithm = match c.algorithm {
+        AlgorithmConfig::Ccac(m) => {
+            let mut a = m.config().clone();
             (a.trajectories, a.chunk_size) = (128, 64);
             short_stop(&mut a.stop);
+            AlgorithmConfig::Ccac(CcacMethod::check(a, "algorithm").unwrap())
         }
-        AlgorithmConfig::Shield(s) => {
+        AlgorithmConfig::Shield(m) => {
+            let mut s = m.config().clone();
             (s.policy.trajectories, s.policy.chunk_size) = (128, 64);
             short_stop(&mut s.policy.stop);
+            AlgorithmConfig::Shield(ShieldMethod::check(s, "algorithm").unwrap())
         }
-        AlgorithmConfig::Mfpd(a) => {
+        AlgorithmConfig::Mfpd(m) => {
+            let mut a = m.config().clone();
             (a.trajectories, a.chunk_size) = (128, 64);
             short_stop(&mut a.stop);
+            AlgorithmConfig::Mfpd(MfpdMethod::check(a, "algorithm").unwrap())
         }
-        AlgorithmConfig::Smpc(_) => {}
-    }
-    let online = matches!(c.algorithm, AlgorithmConfig::Smpc(_) | AlgorithmConfig::Shield(_));
+        smpc @ AlgorithmConfig::Smpc(_) => smpc,
+    };
     let e = &mut c.evaluation;
     (e.trajectories, e.reward_trajectories, e.reward_steps, e.chunk_size) =
         if online { (8, 4, 30, 4) } else { (400, 50, 100, 100) };
