@@ -30,7 +30,7 @@ use ccrl_core::initial::InitialDistribution;
 use ccrl_core::input_map::InputMap;
 use ccrl_core::policy::{Actor, Critic};
 use ccrl_core::rng::{stream, Purpose};
-use ccrl_core::rollout::{ActorGradient, CriticStates, GradientRequest, Rollout, RolloutSettings};
+use ccrl_core::rollout::{ActorGradient, ConstraintCost, CriticStates, GradientRequest, Rollout, RolloutSettings};
 use ccrl_core::scalar::Precision;
 use ccrl_core::schedule::Schedule;
 use ccrl_core::System;
@@ -81,6 +81,10 @@ pub struct CcacConfig {
     /// Where the critic is fitted: `Initial` (the paper) or `Every(k)`.
     #[serde(default)]
     pub critic_states: CriticStates,
+    /// What the smoothed cost counts: `EveryStep` (the paper) or
+    /// `WorstStep`.
+    #[serde(default, skip_serializing_if = "is_every_step")]
+    pub cost: ConstraintCost,
     /// Actor learning rate per iteration (paper: 3.6e-4 decaying to 2e-5).
     pub actor_lr: Schedule,
     /// Critic learning rate per iteration (paper: 2e-4).
@@ -91,6 +95,12 @@ pub struct CcacConfig {
 
 fn default_chunk_size() -> usize {
     256
+}
+
+/// The paper's cost is left out of saved files, so that they read as
+/// before the choice existed.
+fn is_every_step(cost: &ConstraintCost) -> bool {
+    *cost == ConstraintCost::EveryStep
 }
 
 impl CcacConfig {
@@ -126,6 +136,7 @@ impl CcacConfig {
             eta: self.eta,
             precision: self.precision,
             critic_states: self.critic_states,
+            cost: self.cost,
         }
     }
 }

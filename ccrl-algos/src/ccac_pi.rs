@@ -33,7 +33,7 @@ use crate::executor::StopRule;
 use crate::lagrangian::PiLagrangian;
 use crate::network::{InputScaling, NetworkConfig};
 use crate::penalty::{PenaltyRule, Weighting};
-use ccrl_core::rollout::CriticStates;
+use ccrl_core::rollout::{ConstraintCost, CriticStates};
 use ccrl_core::scalar::Precision;
 use ccrl_core::schedule::Schedule;
 use serde::{Deserialize, Serialize};
@@ -72,6 +72,9 @@ pub struct CcacPiConfig {
     /// Critic hidden layers (default 2 x 64 ReLU).
     #[serde(default)]
     pub critic: NetworkConfig,
+    /// What the smoothed cost counts (default `EveryStep`).
+    #[serde(default)]
+    pub cost: ConstraintCost,
     /// Stride of the critic's fitted states (default 8).
     #[serde(default = "defaults::critic_stride")]
     pub critic_stride: usize,
@@ -136,6 +139,7 @@ impl CcacPiConfig {
             actor: NetworkConfig::default(),
             critic: NetworkConfig::default(),
             critic_stride: defaults::critic_stride(),
+            cost: ConstraintCost::default(),
             actor_lr: defaults::actor_lr(),
             critic_lr: defaults::critic_lr(),
             stop: defaults::stop(),
@@ -161,6 +165,7 @@ impl From<CcacPiConfig> for CcacConfig {
             inputs: InputScaling::Standardized,
             critic_output: InputScaling::Standardized,
             critic_states: CriticStates::Every(p.critic_stride),
+            cost: p.cost,
             actor_lr: p.actor_lr,
             critic_lr: p.critic_lr,
             stop: p.stop,

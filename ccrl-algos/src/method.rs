@@ -18,6 +18,7 @@ use crate::Result;
 use ccrl_core::bounds::ActionBounds;
 use ccrl_core::initial::InitialDistribution;
 use ccrl_core::policy::{Actor, Policy};
+use ccrl_core::rollout::ConstraintCost;
 use ccrl_core::Plant;
 use serde::de::DeserializeOwned;
 use serde::Serialize;
@@ -47,6 +48,8 @@ pub struct CheckSetup {
     pub trajectories: usize,
     /// Sigmoid sharpness of the smoothed cost.
     pub eta: f64,
+    /// What the smoothed cost counts.
+    pub cost: ConstraintCost,
 }
 
 /// The plant-independent facts of a checked method.

@@ -60,7 +60,7 @@ pub(crate) fn check_on<S: Plant>(
     directions: usize,
 ) -> Result<CheckOutcome> {
     let info = config.algorithm.info();
-    let CheckSetup { actor: actor_net, critic: critic_net, trajectories, eta } = info.check_setup();
+    let CheckSetup { actor: actor_net, critic: critic_net, trajectories, eta, cost } = info.check_setup();
     let (horizon, gamma) = (info.horizon(), info.gamma());
     let (n, m) = (system.state_dim(), system.action_dim());
     // Networks of the experiment's shapes but with tanh activations: the
@@ -90,6 +90,7 @@ pub(crate) fn check_on<S: Plant>(
         eta,
         precision: Precision::F64,
         critic_states: CriticStates::Initial,
+        cost,
     };
     let mut notes = Vec::new();
     let rollout = loop {

@@ -37,6 +37,7 @@ fn rollout(c: &mut Criterion) {
             eta: 10.0,
             precision,
             critic_states: Default::default(),
+            cost: Default::default(),
         };
         let mut engine = Rollout::new(&sys, &init, settings).unwrap();
         for threads in [1usize, 2] {

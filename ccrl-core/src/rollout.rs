@@ -3,7 +3,8 @@
 //! [`Rollout::run`] simulates `M` trajectories of `N` steps under an
 //! [`Actor`], estimates the joint safe probability, the objective
 //! `J_r = mean(sum_{t<N} gamma^t r_t + gamma^N Q(s_N, pi(s_N)))` and the
-//! smoothed cost `J_c = mean(sum_{t<N} sigmoid(eta h(s_{t+1})))`, and
+//! smoothed cost `J_c = mean(sum_{t<N} sigmoid(eta h(s_{t+1})))` (or of
+//! the worst step only, [`ConstraintCost`]), and
 //! back-propagates them to the actor's parameters with the adjoint
 //! recursion (for `lam_t = dL/ds_t`):
 //!
@@ -52,6 +53,23 @@ pub struct RolloutSettings {
     pub precision: Precision,
     /// Where the critic is fitted.
     pub critic_states: CriticStates,
+    /// How the smoothed cost counts a trajectory's steps near the boundary.
+    pub cost: ConstraintCost,
+}
+
+/// The smoothed stand-in for a trajectory's failure indicator
+/// `1[max_t h(s_t) >= 0]` in `J_c`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum ConstraintCost {
+    /// `sum_{t=1..N} sigmoid(eta h(s_t))` (the CCAC paper): every step near
+    /// the boundary counts, so a trajectory that stays close for many steps
+    /// costs many times one that touches it once.
+    #[default]
+    EveryStep,
+    /// `sigmoid(eta max_{t=1..N} h(s_t))`: only the trajectory's worst
+    /// step counts, as in the joint chance constraint itself; the gradient
+    /// flows through that step.
+    WorstStep,
 }
 
 /// The states whose bootstrapped targets the critic is fitted to.
@@ -252,6 +270,8 @@ struct Workspace<T> {
     /// Discounted return before each fitted state, `count x cap`.
     partial: Vec<f64>,
     costs: Vec<f64>,
+    /// Each trajectory's largest `h(s_t)`, `t >= 1`, and its step.
+    worst: Vec<(f64, usize)>,
     safe: Vec<bool>,
     lam: Vec<Vec<f64>>,
     g: Vec<Vec<f64>>,
@@ -298,6 +318,7 @@ impl<T: NetScalar> Workspace<T> {
             returns: vec![0.0; cap],
             partial: vec![0.0; fitted],
             costs: vec![0.0; cap],
+            worst: vec![(f64::NEG_INFINITY, 0); cap],
             safe: vec![true; cap],
             lam: vec![vec![0.0; cap * n]; 2],
             g: vec![vec![0.0; cap * m]; 2],
@@ -522,6 +543,7 @@ impl<S: System> Context<'_, S> {
         // Forward simulation.
         ws.returns[..rows].fill(0.0);
         ws.costs[..rows].fill(0.0);
+        ws.worst[..rows].fill((f64::NEG_INFINITY, 0));
         ws.safe[..rows].fill(true);
         let stride = st.critic_states.stride(big_n);
         for t in 0..=big_n {
@@ -552,7 +574,15 @@ impl<S: System> Context<'_, S> {
                 let h = sys.constraint(&ws.next[..]);
                 ws.safe[i] &= h < 0.0;
                 ws.costs[i] += sigmoid(st.eta * h);
+                if h > ws.worst[i].0 {
+                    ws.worst[i] = (h, t + 1);
+                }
                 scatter(&mut ws.states[so_next..so_next + rows * n], rows, i, &ws.next);
+            }
+        }
+        if st.cost == ConstraintCost::WorstStep {
+            for i in 0..rows {
+                ws.costs[i] = sigmoid(st.eta * ws.worst[i].0);
             }
         }
         self.fit_critic(ws, critic, rows);
@@ -619,6 +649,14 @@ impl<S: System> Context<'_, S> {
         );
     }
 
+    /// Whether step `t`'s `h(s_t)` enters trajectory `i`'s smoothed cost.
+    fn counts_cost<T>(&self, ws: &Workspace<T>, i: usize, t: usize) -> bool {
+        match self.settings.cost {
+            ConstraintCost::EveryStep => true,
+            ConstraintCost::WorstStep => ws.worst[i].1 == t,
+        }
+    }
+
     /// The adjoint pass for every head over one chunk; the gradients are left
     /// in `ws.head_grads`.
     fn reverse<T: NetScalar>(&self, ws: &mut Workspace<T>, actor: &Actor, critic: &Critic, heads: &[Head]) {
@@ -659,6 +697,9 @@ impl<S: System> Context<'_, S> {
         }
         if needs_cost {
             for i in 0..rows {
+                if !self.counts_cost(ws, i, big_n) {
+                    continue;
+                }
                 gather(&ws.states[so_n..so_n + rows * n], rows, i, &mut ws.s);
                 let h = ws.jac.constraint(sys, &ws.s, &mut ws.hs);
                 let sg = sigmoid(eta * h);
@@ -681,7 +722,7 @@ impl<S: System> Context<'_, S> {
                 gather(&ws.states[so..so + rows * n], rows, i, &mut ws.s);
                 gather(&ws.actions[ao..ao + rows * m], rows, i, &mut ws.a);
                 let xi = &ws.noise[no + i * q..no + (i + 1) * q];
-                let want_cost = needs_cost && t >= 1;
+                let want_cost = needs_cost && t >= 1 && self.counts_cost(ws, i, t);
                 ws.jac.local(sys, &ws.s, &ws.a, xi, needs_reward, want_cost, &mut ws.local);
                 let cost_w = if want_cost {
                     let sg = sigmoid(eta * ws.local.constraint);

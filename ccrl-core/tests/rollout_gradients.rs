@@ -10,7 +10,7 @@ use ccrl_core::mlp::Mlp;
 use ccrl_core::noise::standard_normal;
 use ccrl_core::policy::{Actor, Critic};
 use ccrl_core::rng::{stream, Purpose};
-use ccrl_core::rollout::{ActorGradient, GradientRequest, Rollout, RolloutSettings};
+use ccrl_core::rollout::{ActorGradient, ConstraintCost, GradientRequest, Rollout, RolloutSettings};
 use ccrl_core::scalar::Precision;
 use ccrl_core::{Real, System};
 use proptest::prelude::*;
@@ -62,6 +62,10 @@ fn setup(seed: u64, activation: Activation) -> (Wobbly, InitialDistribution, Act
 }
 
 fn settings() -> RolloutSettings {
+    settings_for(ConstraintCost::EveryStep)
+}
+
+fn settings_for(cost: ConstraintCost) -> RolloutSettings {
     RolloutSettings {
         trajectories: 13,
         horizon: 15,
@@ -70,11 +74,18 @@ fn settings() -> RolloutSettings {
         eta: 3.0,
         precision: Precision::F64,
         critic_states: Default::default(),
+        cost,
     }
 }
 
-fn objectives(sys: &Wobbly, init: &InitialDistribution, actor: &Actor, critic: &Critic) -> (f64, f64) {
-    let mut r = Rollout::new(sys, init, settings()).unwrap();
+fn objectives(
+    sys: &Wobbly,
+    init: &InitialDistribution,
+    actor: &Actor,
+    critic: &Critic,
+    cost: ConstraintCost,
+) -> (f64, f64) {
+    let mut r = Rollout::new(sys, init, settings_for(cost)).unwrap();
     let out = r.run(actor, critic, 11, 4, GradientRequest::None).unwrap();
     (out.reward_objective, out.constraint_objective)
 }
@@ -94,7 +105,7 @@ fn mapped(seed: u64, activation: Activation) -> (Wobbly, InitialDistribution, Ac
 }
 
 fn check(seed: u64, activation: Activation, tol: f64) {
-    check_networks(setup(seed, activation), seed, activation, tol);
+    check_networks(setup(seed, activation), seed, activation, tol, ConstraintCost::EveryStep);
 }
 
 fn check_networks(
@@ -102,9 +113,11 @@ fn check_networks(
     seed: u64,
     activation: Activation,
     tol: f64,
+    cost: ConstraintCost,
 ) {
-    let kinks = activation == Activation::Relu;
-    let mut rollout = Rollout::new(&sys, &init, settings()).unwrap();
+    // The worst step is a max over steps: a kink where two steps tie.
+    let kinks = activation == Activation::Relu || cost == ConstraintCost::WorstStep;
+    let mut rollout = Rollout::new(&sys, &init, settings_for(cost)).unwrap();
     let out = rollout.run(&actor, &critic, 11, 4, GradientRequest::Separate).unwrap();
     let ActorGradient::Separate { reward, constraint } = out.actor_gradient else {
         panic!("asked for separate gradients")
@@ -125,7 +138,7 @@ fn check_networks(
             for (p, d) in a.net.params_mut().iter_mut().zip(&dir) {
                 *p += step * d;
             }
-            objectives(&sys, &init, &a, &critic)
+            objectives(&sys, &init, &a, &critic, cost)
         };
         let (r0, c0) = at(0.0);
         let (rp, cp) = at(h);
@@ -169,7 +182,14 @@ proptest! {
     /// `dQ/ds`; the gradients still match.
     #[test]
     fn rollout_gradients_with_input_maps_match_finite_differences(seed in any::<u64>()) {
-        check_networks(mapped(seed, Activation::Tanh), seed, Activation::Tanh, 1e-6);
+        check_networks(mapped(seed, Activation::Tanh), seed, Activation::Tanh, 1e-6, ConstraintCost::EveryStep);
+    }
+
+    /// The worst-step cost: its gradient flows through each trajectory's
+    /// worst step only, and still matches.
+    #[test]
+    fn worst_step_cost_gradients_match_finite_differences(seed in any::<u64>()) {
+        check_networks(setup(seed, Activation::Tanh), seed, Activation::Tanh, 1e-6, ConstraintCost::WorstStep);
     }
 }
 

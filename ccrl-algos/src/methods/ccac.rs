@@ -35,6 +35,7 @@ impl CcacMethod {
             critic: config.critic.clone(),
             trajectories: config.trajectories,
             eta: config.eta,
+            cost: config.cost,
         }
     }
 

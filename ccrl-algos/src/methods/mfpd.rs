@@ -52,6 +52,7 @@ impl MethodInfo for MfpdMethod {
             critic: self.config.value.clone(),
             trajectories: self.config.trajectories,
             eta: CHECK_ETA,
+            cost: Default::default(),
         }
     }
 }
