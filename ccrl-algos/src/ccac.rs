@@ -207,6 +207,7 @@ impl<'a, S: System> Ccac<'a, S> {
     ) -> Result<Self> {
         config.validate("algorithm")?;
         let rollout = Rollout::new(system, initial, config.rollout_settings())?;
+        rollout.check_memory(&actor, &critic)?;
         let (pa, pc) = (actor.net.num_params(), critic.net.num_params());
         let name = config.penalty.method_name();
         Ok(Self {

@@ -133,6 +133,12 @@ pub fn simulate_sample<S: System, P: Policy>(
     if settings.trajectories == 0 || settings.chunk_size == 0 {
         return Err(Error::invalid("evaluation", "trajectories and chunk size must be at least 1"));
     }
+    let kept = std::mem::size_of::<TrajectoryOutcome>() + n * std::mem::size_of::<f64>();
+    crate::memory::check_fits(
+        "evaluation sample",
+        settings.trajectories as f64 * kept as f64,
+        "the number of evaluation trajectories",
+    )?;
     let cap = settings.chunk_size;
     let chunks = settings.trajectories.div_ceil(cap);
     let per_chunk: Vec<(Vec<TrajectoryOutcome>, Vec<f64>)> = (0..chunks)

@@ -22,6 +22,7 @@ pub mod evaluation;
 pub mod initial;
 pub mod input_map;
 pub mod jacobian;
+pub mod memory;
 pub mod mlp;
 pub mod noise;
 pub mod plant;

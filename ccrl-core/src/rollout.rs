@@ -391,6 +391,19 @@ impl<'a, S: System> Rollout<'a, S> {
         &self.ctx.settings
     }
 
+    /// About the bytes the workspaces of a run with networks of `actor`'s
+    /// and `critic`'s shapes take: they are kept for every chunk between
+    /// the forward and the reverse phase, so they grow with `M N`.
+    pub fn workspace_bytes(&self, actor: &Actor, critic: &Critic) -> f64 {
+        self.ctx.workspace_bytes(actor, critic)
+    }
+
+    /// Fails, naming the sizes to lower, when [`Rollout::workspace_bytes`]
+    /// exceeds what the machine can give.
+    pub fn check_memory(&self, actor: &Actor, critic: &Critic) -> Result<()> {
+        self.ctx.check_memory(actor, critic)
+    }
+
     /// Runs iteration `iteration` of seed `seed`: simulates, estimates, and
     /// computes the requested gradients.
     pub fn run(
@@ -428,6 +441,33 @@ impl<'a, S: System> Rollout<'a, S> {
 }
 
 impl<S: System> Context<'_, S> {
+    /// See [`Rollout::workspace_bytes`].
+    fn workspace_bytes(&self, actor: &Actor, critic: &Critic) -> f64 {
+        let st = &self.settings;
+        let sys = self.system;
+        let (n, m, q) = (sys.state_dim() as f64, sys.action_dim() as f64, sys.noise_dim() as f64);
+        let (cap, big_n) = (st.chunk_size as f64, st.horizon as f64);
+        let fitted = cap * st.critic_states.count(st.horizon) as f64;
+        let width = |sizes: &[usize]| sizes.iter().sum::<usize>() as f64;
+        let net_bytes = match st.precision {
+            Precision::F64 => 8.0,
+            Precision::F32 => 4.0,
+        };
+        let plain =
+            (big_n + 1.0) * cap * (n + m) + big_n * cap * q + (fitted + cap) * (n + m + width(critic.net.sizes()));
+        let actor_passes = (big_n + 1.0) * cap * (n + width(actor.net.sizes()));
+        st.chunks() as f64 * (8.0 * plain + net_bytes * actor_passes)
+    }
+
+    /// See [`Rollout::check_memory`].
+    fn check_memory(&self, actor: &Actor, critic: &Critic) -> Result<()> {
+        crate::memory::check_fits(
+            "rollout workspaces",
+            self.workspace_bytes(actor, critic),
+            "trajectories (M), horizon (N) or chunk_size",
+        )
+    }
+
     /// Both phases, with the actor's passes in number type `T`.
     fn run_in<T: NetScalar>(
         &self,
@@ -442,6 +482,7 @@ impl<S: System> Context<'_, S> {
         let settings = &ctx.settings;
         let shapes = (actor.net.sizes().to_vec(), critic.net.sizes().to_vec());
         if spaces.chunks.is_empty() || spaces.shapes != shapes {
+            ctx.check_memory(actor, critic)?;
             spaces.chunks = (0..settings.chunks())
                 .into_par_iter()
                 .map(|_| Workspace::new(ctx.system, actor, critic, settings.chunk_size, settings))
