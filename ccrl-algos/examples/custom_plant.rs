@@ -80,6 +80,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         critic_output: InputScaling::Raw,
         critic_states: Default::default(),
         cost: Default::default(),
+        storage: Default::default(),
         actor_lr: Schedule::Exponential { start: 1e-3, end: 1e-4, iterations: 300 },
         critic_lr: Schedule::Constant(1e-3),
         stop: StopRule::iterations(300),

@@ -30,7 +30,9 @@ use ccrl_core::initial::InitialDistribution;
 use ccrl_core::input_map::InputMap;
 use ccrl_core::policy::{Actor, Critic};
 use ccrl_core::rng::{stream, Purpose};
-use ccrl_core::rollout::{ActorGradient, ConstraintCost, CriticStates, GradientRequest, Rollout, RolloutSettings};
+use ccrl_core::rollout::{
+    ActorGradient, ConstraintCost, CriticStates, GradientRequest, Rollout, RolloutSettings, Storage,
+};
 use ccrl_core::scalar::Precision;
 use ccrl_core::schedule::Schedule;
 use ccrl_core::System;
@@ -85,6 +87,12 @@ pub struct CcacConfig {
     /// `WorstStep`.
     #[serde(default, skip_serializing_if = "is_every_step")]
     pub cost: ConstraintCost,
+    /// How the rollout keeps what its reverse phase needs: `Auto` (every
+    /// chunk's workspace when that fits in memory, one per thread with
+    /// the forward passes recomputed otherwise), `Stored` or `Recompute`.
+    /// The results are the same.
+    #[serde(default, skip_serializing_if = "is_auto")]
+    pub storage: Storage,
     /// Actor learning rate per iteration (paper: 3.6e-4 decaying to 2e-5).
     pub actor_lr: Schedule,
     /// Critic learning rate per iteration (paper: 2e-4).
@@ -101,6 +109,11 @@ fn default_chunk_size() -> usize {
 /// before the choice existed.
 fn is_every_step(cost: &ConstraintCost) -> bool {
     *cost == ConstraintCost::EveryStep
+}
+
+/// Likewise for the storage.
+fn is_auto(storage: &Storage) -> bool {
+    *storage == Storage::Auto
 }
 
 impl CcacConfig {
@@ -206,7 +219,8 @@ impl<'a, S: System> Ccac<'a, S> {
         critic: Critic,
     ) -> Result<Self> {
         config.validate("algorithm")?;
-        let rollout = Rollout::new(system, initial, config.rollout_settings())?;
+        let mut rollout = Rollout::new(system, initial, config.rollout_settings())?;
+        rollout.set_storage(config.storage);
         rollout.check_memory(&actor, &critic)?;
         let (pa, pc) = (actor.net.num_params(), critic.net.num_params());
         let name = config.penalty.method_name();

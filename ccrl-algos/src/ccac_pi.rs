@@ -33,7 +33,7 @@ use crate::executor::StopRule;
 use crate::lagrangian::PiLagrangian;
 use crate::network::{InputScaling, NetworkConfig};
 use crate::penalty::{PenaltyRule, Weighting};
-use ccrl_core::rollout::{ConstraintCost, CriticStates};
+use ccrl_core::rollout::{ConstraintCost, CriticStates, Storage};
 use ccrl_core::scalar::Precision;
 use ccrl_core::schedule::Schedule;
 use serde::{Deserialize, Serialize};
@@ -75,6 +75,9 @@ pub struct CcacPiConfig {
     /// What the smoothed cost counts (default `EveryStep`).
     #[serde(default)]
     pub cost: ConstraintCost,
+    /// How the rollout keeps its workspaces (default `Auto`).
+    #[serde(default)]
+    pub storage: Storage,
     /// Stride of the critic's fitted states (default 8).
     #[serde(default = "defaults::critic_stride")]
     pub critic_stride: usize,
@@ -140,6 +143,7 @@ impl CcacPiConfig {
             critic: NetworkConfig::default(),
             critic_stride: defaults::critic_stride(),
             cost: ConstraintCost::default(),
+            storage: Storage::default(),
             actor_lr: defaults::actor_lr(),
             critic_lr: defaults::critic_lr(),
             stop: defaults::stop(),
@@ -166,6 +170,7 @@ impl From<CcacPiConfig> for CcacConfig {
             critic_output: InputScaling::Standardized,
             critic_states: CriticStates::Every(p.critic_stride),
             cost: p.cost,
+            storage: p.storage,
             actor_lr: p.actor_lr,
             critic_lr: p.critic_lr,
             stop: p.stop,

@@ -201,15 +201,34 @@ struct Head {
 /// It keeps one workspace per chunk between the forward and the reverse
 /// phase, and between calls, so repeated runs allocate almost nothing; the
 /// actor's stored activations take about `8 M (N + 1) (sum of hidden
-/// widths)` bytes.
+/// widths)` bytes ([`Rollout::workspace_bytes`]). When that does not fit,
+/// it keeps one workspace per thread and recomputes each chunk's forward
+/// pass in the reverse phase ([`Storage`]), with the same results.
 pub struct Rollout<'a, S: System> {
     ctx: Context<'a, S>,
+    storage: Storage,
     double: Workspaces<f64>,
     single: Workspaces<f32>,
 }
 
-/// The per-chunk workspaces of one precision, and the network shapes they
-/// were made for.
+/// How a rollout keeps what its reverse phase needs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum Storage {
+    /// `Stored` when every chunk's workspace fits in the available memory,
+    /// `Recompute` otherwise.
+    #[default]
+    Auto,
+    /// Every chunk's workspace is kept from the forward to the reverse
+    /// phase: memory grows with `M N`.
+    Stored,
+    /// One workspace per thread; the reverse phase runs each chunk's
+    /// forward pass again from its own random stream. Memory no longer
+    /// grows with `M`, and each forward pass is done twice.
+    Recompute,
+}
+
+/// The workspaces of one precision (one per chunk, or a pool of one per
+/// thread), and the network shapes they were made for.
 struct Workspaces<T> {
     chunks: Vec<Workspace<T>>,
     shapes: (Vec<usize>, Vec<usize>),
@@ -381,6 +400,7 @@ impl<'a, S: System> Rollout<'a, S> {
         initial.validate(system.state_dim())?;
         Ok(Self {
             ctx: Context { system, initial, settings },
+            storage: Storage::Auto,
             double: Workspaces::default(),
             single: Workspaces::default(),
         })
@@ -401,7 +421,13 @@ impl<'a, S: System> Rollout<'a, S> {
     /// Fails, naming the sizes to lower, when [`Rollout::workspace_bytes`]
     /// exceeds what the machine can give.
     pub fn check_memory(&self, actor: &Actor, critic: &Critic) -> Result<()> {
-        self.ctx.check_memory(actor, critic)
+        self.ctx.check_memory(actor, critic, self.storage)
+    }
+
+    /// Chooses how the workspaces are kept ([`Storage`]); the results are
+    /// the same bit for bit.
+    pub fn set_storage(&mut self, storage: Storage) {
+        self.storage = storage;
     }
 
     /// Runs iteration `iteration` of seed `seed`: simulates, estimates, and
@@ -434,8 +460,8 @@ impl<'a, S: System> Rollout<'a, S> {
         Error::check_dim("critic input", n + m, critic.net.input_dim())?;
         Error::check_dim("critic output", 1, critic.net.output_dim())?;
         match self.ctx.settings.precision {
-            Precision::F64 => self.ctx.run_in(&mut self.double, actor, critic, seed, iteration, decide),
-            Precision::F32 => self.ctx.run_in(&mut self.single, actor, critic, seed, iteration, decide),
+            Precision::F64 => self.ctx.run_in(&mut self.double, self.storage, actor, critic, seed, iteration, decide),
+            Precision::F32 => self.ctx.run_in(&mut self.single, self.storage, actor, critic, seed, iteration, decide),
         }
     }
 }
@@ -460,18 +486,65 @@ impl<S: System> Context<'_, S> {
     }
 
     /// See [`Rollout::check_memory`].
-    fn check_memory(&self, actor: &Actor, critic: &Critic) -> Result<()> {
-        crate::memory::check_fits(
-            "rollout workspaces",
-            self.workspace_bytes(actor, critic),
-            "trajectories (M), horizon (N) or chunk_size",
-        )
+    fn check_memory(&self, actor: &Actor, critic: &Critic, storage: Storage) -> Result<()> {
+        self.recomputes(actor, critic, storage).map(|_| ())
+    }
+
+    /// Whether the reverse phase recomputes each chunk's forward pass:
+    /// `Auto` stores every chunk when that fits and recomputes otherwise.
+    fn recomputes(&self, actor: &Actor, critic: &Critic, storage: Storage) -> Result<bool> {
+        let stored = self.workspace_bytes(actor, critic);
+        let fields = "trajectories (M), horizon (N) or chunk_size";
+        match storage {
+            Storage::Stored => crate::memory::check_fits("rollout workspaces", stored, fields).map(|_| false),
+            Storage::Recompute => self.check_pool(stored, fields).map(|_| true),
+            Storage::Auto => match crate::memory::check_fits("rollout workspaces", stored, fields) {
+                Ok(()) => Ok(false),
+                Err(_) => self.check_pool(stored, fields).map(|_| true),
+            },
+        }
+    }
+
+    /// The memory check of a pool of [`Self::pool_width`] workspaces.
+    fn check_pool(&self, stored: f64, fields: &str) -> Result<()> {
+        let chunks = self.settings.chunks() as f64;
+        crate::memory::check_fits("rollout workspaces (recomputed)", stored / chunks * self.pool_width() as f64, fields)
+    }
+
+    /// Workspaces kept when recomputing: one chunk per thread at a time.
+    fn pool_width(&self) -> usize {
+        rayon::current_num_threads().clamp(1, self.settings.chunks())
+    }
+
+    /// Makes `spaces` hold one workspace per chunk, or a pool of one per
+    /// thread when the forward passes are recomputed; says which.
+    fn prepare<T: NetScalar>(
+        &self,
+        spaces: &mut Workspaces<T>,
+        actor: &Actor,
+        critic: &Critic,
+        storage: Storage,
+    ) -> Result<bool> {
+        let recompute = self.recomputes(actor, critic, storage)?;
+        let width = if recompute { self.pool_width() } else { self.settings.chunks() };
+        let shapes = (actor.net.sizes().to_vec(), critic.net.sizes().to_vec());
+        if spaces.chunks.len() != width || spaces.shapes != shapes {
+            spaces.chunks.clear();
+            spaces.chunks = (0..width)
+                .into_par_iter()
+                .map(|_| Workspace::new(self.system, actor, critic, self.settings.chunk_size, &self.settings))
+                .collect();
+            spaces.shapes = shapes;
+        }
+        Ok(recompute)
     }
 
     /// Both phases, with the actor's passes in number type `T`.
+    #[allow(clippy::too_many_arguments)]
     fn run_in<T: NetScalar>(
         &self,
         spaces: &mut Workspaces<T>,
+        storage: Storage,
         actor: &Actor,
         critic: &Critic,
         seed: u64,
@@ -480,28 +553,27 @@ impl<S: System> Context<'_, S> {
     ) -> Result<RolloutOutcome> {
         let ctx = self;
         let settings = &ctx.settings;
-        let shapes = (actor.net.sizes().to_vec(), critic.net.sizes().to_vec());
-        if spaces.chunks.is_empty() || spaces.shapes != shapes {
-            ctx.check_memory(actor, critic)?;
-            spaces.chunks = (0..settings.chunks())
-                .into_par_iter()
-                .map(|_| Workspace::new(ctx.system, actor, critic, settings.chunk_size, settings))
-                .collect();
-            spaces.shapes = shapes;
-        }
-        let workspaces = &mut spaces.chunks;
+        let recompute = ctx.prepare(spaces, actor, critic, storage)?;
+        let (chunks, width) = (settings.chunks(), spaces.chunks.len());
+        let batches = || (0..chunks).step_by(width).map(move |start| (start, (chunks - start).min(width)));
 
-        workspaces.par_iter_mut().enumerate().for_each(|(c, ws)| ctx.forward(ws, actor, critic, seed, iteration, c));
         let total = settings.trajectories as f64;
         let mut safe = Vec::with_capacity(settings.trajectories);
         let (mut reward_sum, mut cost_sum, mut loss_sum) = (0.0, 0.0, 0.0);
         let mut critic_gradient = vec![0.0; critic.net.num_params()];
-        for ws in workspaces.iter() {
-            safe.extend_from_slice(&ws.safe[..ws.rows]);
-            reward_sum += ws.reward_sum;
-            cost_sum += ws.costs[..ws.rows].iter().sum::<f64>();
-            loss_sum += ws.critic_loss_sum;
-            add_into(&mut critic_gradient, &ws.critic_grad);
+        for (start, len) in batches() {
+            let batch = &mut spaces.chunks[..len];
+            batch
+                .par_iter_mut()
+                .enumerate()
+                .for_each(|(j, ws)| ctx.forward(ws, actor, critic, seed, iteration, start + j));
+            for ws in batch.iter() {
+                safe.extend_from_slice(&ws.safe[..ws.rows]);
+                reward_sum += ws.reward_sum;
+                cost_sum += ws.costs[..ws.rows].iter().sum::<f64>();
+                loss_sum += ws.critic_loss_sum;
+                add_into(&mut critic_gradient, &ws.critic_grad);
+            }
         }
         let summary = ForwardSummary {
             trajectories: settings.trajectories,
@@ -517,9 +589,17 @@ impl<S: System> Context<'_, S> {
             GradientRequest::Separate => vec![Head { alpha: 1.0, beta: 0.0 }, Head { alpha: 0.0, beta: 1.0 }],
         };
         let mut head_grads = vec![vec![0.0; actor.net.num_params()]; heads.len()];
-        if !heads.is_empty() {
-            workspaces.par_iter_mut().for_each(|ws| ctx.reverse(ws, actor, critic, &heads));
-            for ws in workspaces.iter() {
+        for (start, len) in batches().filter(|_| !heads.is_empty()) {
+            let batch = &mut spaces.chunks[..len];
+            batch.par_iter_mut().enumerate().for_each(|(j, ws)| {
+                // The chunk's draws are keyed by its index, so the forward
+                // pass done again is the one the summary saw.
+                if recompute {
+                    ctx.forward(ws, actor, critic, seed, iteration, start + j);
+                }
+                ctx.reverse(ws, actor, critic, &heads)
+            });
+            for ws in batch.iter() {
                 for (acc, g) in head_grads.iter_mut().zip(&ws.head_grads) {
                     for (a, v) in acc.iter_mut().zip(g) {
                         *a += v.to_f64();

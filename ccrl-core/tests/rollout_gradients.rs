@@ -10,7 +10,9 @@ use ccrl_core::mlp::Mlp;
 use ccrl_core::noise::standard_normal;
 use ccrl_core::policy::{Actor, Critic};
 use ccrl_core::rng::{stream, Purpose};
-use ccrl_core::rollout::{ActorGradient, ConstraintCost, GradientRequest, Rollout, RolloutSettings};
+use ccrl_core::rollout::{
+    ActorGradient, ConstraintCost, CriticStates, GradientRequest, Rollout, RolloutSettings, Storage,
+};
 use ccrl_core::scalar::Precision;
 use ccrl_core::{Real, System};
 use proptest::prelude::*;
@@ -241,5 +243,29 @@ fn single_precision_networks_agree_with_double() {
         let diff: f64 = a.iter().zip(&b).map(|(x, y)| (x - y) * (x - y)).sum::<f64>().sqrt();
         let norm: f64 = a.iter().map(|x| x * x).sum::<f64>().sqrt();
         assert!(diff <= 1e-4 * norm, "relative difference {}", diff / norm);
+    }
+}
+
+/// Recomputing each chunk's forward pass in the reverse phase (bounded
+/// memory) gives the stored form's results bit for bit, on any number of
+/// threads, in both precisions, and over repeated iterations.
+#[test]
+fn recomputed_forward_passes_give_the_stored_results() {
+    let (sys, init, actor, critic) = setup(4, Activation::Tanh);
+    for precision in [Precision::F64, Precision::F32] {
+        let settings = RolloutSettings { precision, critic_states: CriticStates::Every(4), ..settings() };
+        let run = |storage: Storage, threads: usize| {
+            let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+            pool.install(|| {
+                let mut r = Rollout::new(&sys, &init, settings.clone()).unwrap();
+                r.set_storage(storage);
+                (0..3).map(|k| r.run(&actor, &critic, 5, k, GradientRequest::Separate).unwrap()).collect::<Vec<_>>()
+            })
+        };
+        let stored = run(Storage::Stored, 2);
+        assert_ne!(stored[0].critic_gradient, stored[1].critic_gradient, "iterations draw new noise");
+        assert_eq!(stored, run(Storage::Recompute, 1));
+        assert_eq!(stored, run(Storage::Recompute, 2));
+        assert_eq!(stored, run(Storage::Auto, 2));
     }
 }
