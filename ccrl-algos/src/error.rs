@@ -27,6 +27,9 @@ pub enum Error {
     /// An observer failed (for example, it could not write its file).
     #[error("observer failed: {0}")]
     Observer(String),
+    /// A checkpoint could not be saved; the previous one is kept.
+    #[error("checkpoint failed: {0}")]
+    Checkpoint(String),
 }
 
 impl Error {

@@ -14,8 +14,9 @@
 //! `check`, `suite`, `report` and `bench` work on them as on the shipped
 //! plants.
 
+use crate::error::EXIT_INPUT;
 use crate::plant_registry::{self, PlantRegistry, RegistryError};
-use crate::run::{self, InputError};
+use crate::run;
 use ccrl_core::Plant;
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use std::ffi::OsString;
@@ -180,9 +181,6 @@ enum Command {
     },
 }
 
-/// Exit code of bad input (configuration, arguments).
-const EXIT_INPUT: u8 = 2;
-
 fn execute(command: Command) -> ExitCode {
     let result = match command {
         Command::Run { resume: Some(dir), .. } => run::resume(&dir),
@@ -211,13 +209,6 @@ fn execute(command: Command) -> ExitCode {
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            eprintln!("error: {e:#}");
-            if e.downcast_ref::<InputError>().is_some() {
-                ExitCode::from(EXIT_INPUT)
-            } else {
-                ExitCode::FAILURE
-            }
-        }
+        Err(e) => crate::error::report(&e),
     }
 }

@@ -123,7 +123,7 @@ impl<T: MethodTrainer> Checkpoint<T> for CheckpointFile {
             records: records.to_vec(),
         };
         write_json(&self.path, &data)
-            .map_err(|e| ccrl_algos::Error::Observer(format!("checkpoint {}: {e:#}", self.path.display())))
+            .map_err(|e| ccrl_algos::Error::Checkpoint(format!("{}: {e:#}", self.path.display())))
     }
 }
 

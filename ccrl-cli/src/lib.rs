@@ -10,6 +10,7 @@ pub mod checkpoint;
 pub mod completeness;
 pub mod config;
 pub mod controller;
+pub mod error;
 pub mod files;
 pub mod metrics;
 pub mod outcomes;

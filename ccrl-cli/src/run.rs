@@ -21,10 +21,7 @@ use ccrl_core::{Plant, System};
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// Marks an error caused by the user's input (exit code 2).
-#[derive(Debug, thiserror::Error)]
-#[error("{0:#}")]
-pub struct InputError(pub anyhow::Error);
+pub use crate::error::InputError;
 
 const EXPERIMENT_FILE: &str = "experiment.ron";
 const SUMMARY_FILE: &str = "summary.json";
