@@ -16,6 +16,7 @@
 pub mod activation;
 pub mod adam;
 pub mod bounds;
+pub mod certify;
 pub mod check;
 pub mod error;
 pub mod evaluation;
@@ -24,6 +25,7 @@ pub mod input_map;
 pub mod jacobian;
 pub mod mlp;
 pub mod noise;
+pub mod noise_density;
 pub mod plant;
 pub mod policy;
 pub mod real;

@@ -28,6 +28,9 @@ pub enum Purpose {
     Explore = 5,
     /// Anything else a caller needs (tests, examples).
     Other = 6,
+    /// Rare-event certification of a trained controller
+    /// ([`crate::certify`]); its own purpose so certifying changes nothing else.
+    Certify = 7,
 }
 
 fn splitmix(mut z: u64) -> u64 {

@@ -69,4 +69,13 @@ pub trait System: Send + Sync {
     fn noise_covariance(&self) -> Option<Vec<f64>> {
         None
     }
+
+    /// The density [`System::sample_noise`] draws from, if it is known:
+    /// independent components, each a standard normal or a truncated one.
+    ///
+    /// Importance sampling ([`crate::certify::importance`]) needs it to
+    /// weight its samples; without it that estimator refuses the plant.
+    fn noise_density(&self) -> Option<crate::noise_density::NoiseDensity> {
+        None
+    }
 }

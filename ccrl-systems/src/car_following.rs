@@ -12,6 +12,7 @@
 //! `0.2 v_e - 0.05 eps` and the constraint `eps > 2`, i.e. `h(s) = 2 - eps`.
 
 use ccrl_core::bounds::ActionBounds;
+use ccrl_core::noise_density::NoiseDensity;
 use ccrl_core::noise::TruncatedNormal;
 use ccrl_core::{Error, Plant, Real, Result, System};
 use rand::Rng;
@@ -128,6 +129,10 @@ impl System for CarFollowing {
 
     fn sample_noise<R: Rng + ?Sized>(&self, rng: &mut R, xi: &mut [f64]) {
         xi[0] = self.noise.sample(rng);
+    }
+
+    fn noise_density(&self) -> Option<NoiseDensity> {
+        Some(NoiseDensity::Truncated(self.noise))
     }
 
     fn noise_covariance(&self) -> Option<Vec<f64>> {

@@ -12,6 +12,7 @@
 //! wandering front car makes the gap drift faster than in the paper's plant.
 
 use ccrl_core::bounds::ActionBounds;
+use ccrl_core::noise_density::NoiseDensity;
 use ccrl_core::noise::TruncatedNormal;
 use ccrl_core::{Error, Plant, Real, Result, System};
 use rand::Rng;
@@ -131,6 +132,10 @@ impl System for CarFollowingDrag {
         for x in xi {
             *x = self.noise.sample(rng);
         }
+    }
+
+    fn noise_density(&self) -> Option<NoiseDensity> {
+        Some(NoiseDensity::Truncated(self.noise))
     }
 
     fn noise_covariance(&self) -> Option<Vec<f64>> {

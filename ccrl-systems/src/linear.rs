@@ -12,6 +12,7 @@
 //! smooth `h` in a Rust plant; a single row keeps this plant exactly linear.
 
 use ccrl_core::bounds::ActionBounds;
+use ccrl_core::noise_density::NoiseDensity;
 use ccrl_core::noise::{standard_normal, TruncatedNormal};
 use ccrl_core::{Error, Plant, Real, Result, System};
 use rand::Rng;
@@ -251,6 +252,10 @@ impl System for LinearGaussian {
                 None => standard_normal(rng),
             };
         }
+    }
+
+    fn noise_density(&self) -> Option<NoiseDensity> {
+        Some(self.noise.map_or(NoiseDensity::StandardNormal, NoiseDensity::Truncated))
     }
 
     fn noise_covariance(&self) -> Option<Vec<f64>> {

@@ -15,6 +15,7 @@
 //! as `h = theta^2 - theta_max^2`) is what holds it back.
 
 use ccrl_core::bounds::ActionBounds;
+use ccrl_core::noise_density::NoiseDensity;
 use ccrl_core::noise::TruncatedNormal;
 use ccrl_core::{Error, Plant, Real, Result, System};
 use rand::Rng;
@@ -148,6 +149,10 @@ impl System for Pendulum {
 
     fn sample_noise<R: Rng + ?Sized>(&self, rng: &mut R, xi: &mut [f64]) {
         xi[0] = self.noise.sample(rng);
+    }
+
+    fn noise_density(&self) -> Option<NoiseDensity> {
+        Some(NoiseDensity::Truncated(self.noise))
     }
 
     fn noise_covariance(&self) -> Option<Vec<f64>> {

@@ -18,6 +18,7 @@
 //! not overflow, `h = h_2 - h_max < 0`.
 
 use ccrl_core::bounds::ActionBounds;
+use ccrl_core::noise_density::NoiseDensity;
 use ccrl_core::noise::TruncatedNormal;
 use ccrl_core::{Error, Plant, Real, Result, System};
 use rand::Rng;
@@ -136,6 +137,10 @@ impl System for TwoTanks {
 
     fn sample_noise<R: Rng + ?Sized>(&self, rng: &mut R, xi: &mut [f64]) {
         xi[0] = self.noise.sample(rng);
+    }
+
+    fn noise_density(&self) -> Option<NoiseDensity> {
+        Some(NoiseDensity::Truncated(self.noise))
     }
 
     fn noise_covariance(&self) -> Option<Vec<f64>> {
