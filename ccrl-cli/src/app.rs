@@ -178,6 +178,13 @@ enum Command {
         #[arg(long)]
         trajectories: Option<usize>,
     },
+    /// Estimate the failure probability of the run in RUN_DIR by a rare-event method (down to 1e-6 and below); writes certificate.json and prints a verdict against the run's 1 - delta
+    Certify {
+        /// The run folder
+        dir: PathBuf,
+        #[command(flatten)]
+        args: crate::certify::CertifyArgs,
+    },
 }
 
 /// Exit code of bad input (configuration, arguments).
@@ -195,6 +202,7 @@ fn execute(command: Command) -> ExitCode {
             crate::suite::report_checked(&dir, suite.as_deref(), require_complete)
         }
         Command::Eval { dir, trajectories } => run::eval(&dir, trajectories),
+        Command::Certify { dir, args } => crate::certify::certify(&dir, &args),
         Command::Bench { target, out, trajectories, short_horizon } => {
             crate::bench::bench(&target, out, trajectories, Some(short_horizon)).map(|_| ())
         }

@@ -5,6 +5,8 @@
 
 pub mod app;
 pub mod bench;
+pub mod certify;
+pub mod certify_on;
 pub mod check;
 pub mod checkpoint;
 pub mod completeness;

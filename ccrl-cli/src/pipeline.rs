@@ -6,12 +6,14 @@
 //! pipeline (training, gradient checks, deployed controllers) compiled for
 //! that plant type.
 
+use crate::certify_on::CertifyRequest;
 use crate::check::{self, CheckOutcome};
 use crate::checkpoint::CheckpointData;
 use crate::config::ExperimentConfig;
 use crate::controller::{Deployed, OnPlant};
 use anyhow::Result;
 use ccrl_core::bounds::ActionBounds;
+use ccrl_core::certify::{CertifyError, FailureEstimate};
 use ccrl_core::initial::InitialDistribution;
 use ccrl_core::policy::Actor;
 use ccrl_core::rng::{stream, Purpose};
@@ -50,6 +52,15 @@ pub trait PlantCommands: Send + Sync {
     /// The deployed controller of `config`'s method; `actor` is the trained
     /// network, needed by every method but SMPC.
     fn deploy(&self, config: &ExperimentConfig, actor: Option<Actor>) -> Result<Box<dyn Deployed>>;
+    /// Estimates the failure probability of `config`'s controller
+    /// (`ccrl-cli certify`); the inner error says why an estimator gave no
+    /// certificate.
+    fn certify(
+        &self,
+        config: &ExperimentConfig,
+        actor: Option<Actor>,
+        request: &CertifyRequest,
+    ) -> Result<std::result::Result<FailureEstimate, CertifyError>>;
 }
 
 /// A plant built from its experiment-file parameters.
@@ -103,5 +114,13 @@ impl<P: Plant> PlantCommands for Built<P> {
     }
     fn deploy(&self, config: &ExperimentConfig, actor: Option<Actor>) -> Result<Box<dyn Deployed>> {
         Ok(Box::new(OnPlant::new(&self.plant, config, actor)?))
+    }
+    fn certify(
+        &self,
+        config: &ExperimentConfig,
+        actor: Option<Actor>,
+        request: &CertifyRequest,
+    ) -> Result<std::result::Result<FailureEstimate, CertifyError>> {
+        crate::certify_on::certify_on(&self.plant, config, actor, request)
     }
 }
