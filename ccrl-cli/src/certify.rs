@@ -175,7 +175,9 @@ pub fn verdict_line(c: &Certificate) -> String {
     let target = 1.0 - c.delta;
     let confidence = format!("{:.0}%", 100.0 * c.confidence);
     let head = match c.verdict.as_str() {
-        "certified" => format!("CERTIFIED: p_s >= {:.7} >= target {target} with {confidence} confidence", 1.0 - c.upper_bound),
+        "certified" => {
+            format!("CERTIFIED: p_s >= {:.7} >= target {target} with {confidence} confidence", 1.0 - c.upper_bound)
+        }
         "violated" => format!("VIOLATED: p_s <= {:.7} < target {target} (95% interval)", 1.0 - c.interval_95.low),
         _ => format!("INCONCLUSIVE: p_s >= {:.7} with {confidence} confidence, target {target}", 1.0 - c.upper_bound),
     };

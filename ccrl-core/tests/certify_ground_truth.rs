@@ -112,8 +112,18 @@ fn integrated_truth(threshold: f64, horizon: usize) -> f64 {
     let (lo, cells) = (-8.0, 1500usize);
     let h = (threshold - lo) / cells as f64;
     let x: Vec<f64> = (0..=cells).map(|i| lo + h * i as f64).collect();
-    let simpson: Vec<f64> =
-        (0..=cells).map(|i| h / 3.0 * if i == 0 || i == cells { 1.0 } else if i % 2 == 1 { 4.0 } else { 2.0 }).collect();
+    let simpson: Vec<f64> = (0..=cells)
+        .map(|i| {
+            h / 3.0
+                * if i == 0 || i == cells {
+                    1.0
+                } else if i % 2 == 1 {
+                    4.0
+                } else {
+                    2.0
+                }
+        })
+        .collect();
     let mean1 = rho * START + shift;
     let mut p = normal_cdf(-(threshold - mean1));
     let mut density: Vec<f64> = x.iter().map(|&y| normal_pdf(y - mean1)).collect();
@@ -142,14 +152,26 @@ fn integration_matches_the_one_step_closed_form() {
     }
     // Two steps: compare with a 4e6-trajectory Monte Carlo at c = 3.
     let truth = integrated_truth(3.0, 2);
-    let est = monte_carlo::estimate(&Scalar::linear(3.0, None), &POLICY, &fixed_start(), &settings(2, StopRule::Samples(4_000_000), 1)).unwrap();
+    let est = monte_carlo::estimate(
+        &Scalar::linear(3.0, None),
+        &POLICY,
+        &fixed_start(),
+        &settings(2, StopRule::Samples(4_000_000), 1),
+    )
+    .unwrap();
     assert!(est.interval.low <= truth && truth <= est.interval.high, "{truth} vs {est:?}");
 }
 
 /// Runs `estimator` at every threshold for `seeds` seeds and checks that
 /// the 95% intervals cover the integrated truth at least `min_rate` of the
 /// time and that the estimates average within `bias` of it.
-fn check_coverage(name: &str, seeds: u64, min_rate: f64, bias: f64, estimator: impl Fn(&Scalar, u64) -> FailureEstimate) {
+fn check_coverage(
+    name: &str,
+    seeds: u64,
+    min_rate: f64,
+    bias: f64,
+    estimator: impl Fn(&Scalar, u64) -> FailureEstimate,
+) {
     let (mut covered, mut total) = (0, 0);
     for &c in &THRESHOLDS {
         let truth = integrated_truth(c, HORIZON);
@@ -191,7 +213,8 @@ fn importance_sampling_covers_the_truth() {
 #[test]
 fn splitting_covers_the_truth() {
     check_coverage("splitting", 20, 0.85, 0.2, |plant, seed| {
-        splitting::estimate(plant, &POLICY, &fixed_start(), &settings(HORIZON, StopRule::Samples(10), seed), 1000).unwrap()
+        splitting::estimate(plant, &POLICY, &fixed_start(), &settings(HORIZON, StopRule::Samples(10), seed), 1000)
+            .unwrap()
     });
 }
 
@@ -204,7 +227,13 @@ fn monte_carlo_covers_the_truth_at_1e3() {
     let plant = Scalar::linear(c, None);
     let covered = (0..20)
         .filter(|&seed| {
-            let e = monte_carlo::estimate(&plant, &POLICY, &fixed_start(), &settings(HORIZON, StopRule::Samples(20_000), seed)).unwrap();
+            let e = monte_carlo::estimate(
+                &plant,
+                &POLICY,
+                &fixed_start(),
+                &settings(HORIZON, StopRule::Samples(20_000), seed),
+            )
+            .unwrap();
             e.interval.low <= truth && truth <= e.interval.high
         })
         .count();
@@ -235,14 +264,16 @@ fn nonlinear_plant_agrees_with_large_monte_carlo() {
     plant.sigma = 0.7;
     let start = InitialDistribution::UniformBox { low: vec![-0.5], high: vec![0.5] };
     let horizon = 10;
-    let reference = monte_carlo::estimate(&plant, &POLICY, &start, &settings(horizon, StopRule::Samples(4_000_000), 9)).unwrap();
+    let reference =
+        monte_carlo::estimate(&plant, &POLICY, &start, &settings(horizon, StopRule::Samples(4_000_000), 9)).unwrap();
     assert!(reference.estimate > 3e-4 && reference.estimate < 3e-3, "{reference:?}");
     let is = importance::estimate(&plant, &POLICY, &start, &settings(horizon, StopRule::Samples(20_000), 1)).unwrap();
     let ams = splitting::estimate(&plant, &POLICY, &start, &settings(horizon, StopRule::Samples(10), 1), 1000).unwrap();
     // Splitting's runs spread more here (the uniform start and the cut
     // noise make ties of the score common), hence its looser width.
     for (e, width) in [(is, 0.15), (ams, 0.3)] {
-        let sd = ((e.interval.high - e.interval.low) / 3.92).hypot((reference.interval.high - reference.interval.low) / 3.92);
+        let sd = ((e.interval.high - e.interval.low) / 3.92)
+            .hypot((reference.interval.high - reference.interval.low) / 3.92);
         assert!((e.estimate - reference.estimate).abs() < 3.0 * sd, "{e:?} vs {reference:?}");
         assert!(e.relative_error < width, "{e:?}");
     }
@@ -279,7 +310,8 @@ fn importance_sampling_refuses_an_unknown_density() {
         }
     }
     let plant = Opaque(Scalar::linear(5.0, None));
-    let err = importance::estimate(&plant, &POLICY, &fixed_start(), &settings(3, StopRule::Samples(10), 0)).unwrap_err();
+    let err =
+        importance::estimate(&plant, &POLICY, &fixed_start(), &settings(3, StopRule::Samples(10), 0)).unwrap_err();
     assert!(err.to_string().contains("noise density is unknown"), "{err}");
 }
 
@@ -298,4 +330,27 @@ fn budget_errors_name_the_steps_needed() {
     assert!(err.to_string().contains("simulated steps"), "{err}");
 }
 
-
+/// A controller that breaks down (a non-finite action) is reported and
+/// counted as failing, never as safe.
+#[test]
+fn controller_breakdowns_count_as_failures() {
+    struct Broken;
+    impl Policy for Broken {
+        type Scratch = ();
+        fn state_dim(&self) -> usize {
+            1
+        }
+        fn action_dim(&self) -> usize {
+            1
+        }
+        fn scratch(&self, _capacity: usize) {}
+        fn act_batch(&self, _states: MatRef<'_, f64>, actions: &mut [f64], _scratch: &mut ()) {
+            actions.fill(f64::NAN);
+        }
+    }
+    let plant = Scalar::linear(100.0, None);
+    let e = monte_carlo::estimate(&plant, &Broken, &fixed_start(), &settings(3, StopRule::Samples(100), 0)).unwrap();
+    assert_eq!((e.controller_failures, e.estimate), (100, 1.0));
+    let e = splitting::estimate(&plant, &Broken, &fixed_start(), &settings(3, StopRule::Samples(2), 0), 10).unwrap();
+    assert_eq!((e.controller_failures, e.estimate), (20, 1.0));
+}

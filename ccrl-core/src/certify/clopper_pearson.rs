@@ -5,8 +5,8 @@
 //! a safety case needs at failure counts of a handful, where normal and
 //! even Wilson intervals undercover.
 
-use crate::stats::Interval;
 use super::beta_quantile::beta_quantile;
+use crate::stats::Interval;
 
 /// The two-sided interval at level `level` (e.g. 0.95) for `failures` out
 /// of `trials`: `[B(a/2; k, n-k+1), B(1-a/2; k+1, n-k)]`, `a = 1 - level`.

@@ -105,7 +105,11 @@ pub fn check_inputs<S: System, P: Policy>(
     if per_trajectory > MAX_NOISE_VALUES {
         return Err(crate::Error::invalid(
             "certify.horizon",
-            format!("{} steps of {} noise values exceed {MAX_NOISE_VALUES} values per trajectory", settings.horizon, system.noise_dim()),
+            format!(
+                "{} steps of {} noise values exceed {MAX_NOISE_VALUES} values per trajectory",
+                settings.horizon,
+                system.noise_dim()
+            ),
         ));
     }
     Ok(())

@@ -137,7 +137,13 @@ fn hlrf<S: System, P: Policy>(
 fn worst_corner(initial: &InitialDistribution, grad: &[f64], start: &mut [f64]) {
     if let InitialDistribution::UniformBox { low, high } = initial {
         for (j, x) in start.iter_mut().enumerate() {
-            *x = if grad[j] > 0.0 { high[j] } else if grad[j] < 0.0 { low[j] } else { *x };
+            *x = if grad[j] > 0.0 {
+                high[j]
+            } else if grad[j] < 0.0 {
+                low[j]
+            } else {
+                *x
+            };
         }
     }
 }

@@ -37,5 +37,12 @@ pub enum CertifyError {
     },
 }
 
+impl CertifyError {
+    /// A [`CertifyError::Budget`] of `method`, with what the steps spent gave.
+    pub fn budget(method: &'static str, partial: FailureEstimate, target: f64, needed_steps: u64, budget: u64) -> Self {
+        CertifyError::Budget { method, target, needed_steps, budget, partial: Box::new(partial) }
+    }
+}
+
 /// Result of the certification estimators.
 pub type Result<T> = std::result::Result<T, CertifyError>;

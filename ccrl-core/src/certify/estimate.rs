@@ -61,3 +61,13 @@ pub fn relative_error(estimate: f64, interval: Interval) -> f64 {
         f64::INFINITY
     }
 }
+
+/// A projected step count as an integer, saturating (infinite or NaN
+/// projections become `u64::MAX`).
+pub fn whole_steps(steps: f64) -> u64 {
+    if steps.is_finite() {
+        steps.ceil() as u64
+    } else {
+        u64::MAX
+    }
+}

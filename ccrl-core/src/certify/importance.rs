@@ -18,19 +18,19 @@
 //! large variance that the interval may not show until enough samples hit
 //! the missed mode. The interval is the normal one on the weighted mean.
 
-use super::closed_loop::{check_inputs, ClosedLoop};
+use super::chunks::map_chunks;
+use super::closed_loop::check_inputs;
 use super::design_point::{self, DesignPoints};
-use super::estimate::{FailureEstimate, Method};
 use super::error::{CertifyError, Result};
+use super::estimate::{whole_steps, FailureEstimate, Method};
 use super::{student, CertifySettings, StopRule};
 use crate::initial::InitialDistribution;
 use crate::noise_density::NoiseDensity;
 use crate::policy::Policy;
-use crate::rng::{stream, Purpose, StreamRng};
+use crate::rng::StreamRng;
 use crate::stats::Interval;
 use crate::System;
 use rand::RngExt;
-use rayon::prelude::*;
 
 /// Share of the mixture given to the plain noise law.
 pub const DEFENSIVE: f64 = 0.05;
@@ -67,13 +67,15 @@ impl Proposal {
         if !best.is_finite() {
             return Err(not_applicable("no noise sequence within the noise's support reaches h >= 0 (design-point search did not converge at any failure time); use splitting"));
         }
-        let keep: Vec<usize> = (0..design.times.len()).filter(|&i| design.log_tail(i) - best >= NEGLIGIBLE.ln()).collect();
+        let keep: Vec<usize> =
+            (0..design.times.len()).filter(|&i| design.log_tail(i) - best >= NEGLIGIBLE.ln()).collect();
         let raw: Vec<f64> = keep.iter().map(|&i| (design.log_tail(i) - best).exp()).collect();
         let total: f64 = raw.iter().sum();
         let mut weights: Vec<f64> = raw.iter().map(|w| (1.0 - DEFENSIVE) * w / total).collect();
         weights.push(DEFENSIVE);
         let shifts: Vec<Vec<f64>> = keep.iter().map(|&i| design.points[i].clone()).collect();
-        let offsets = shifts.iter().map(|mu| mu.iter().map(|&m| density.log_normaliser_ratio(m) - 0.5 * m * m).sum()).collect();
+        let offsets =
+            shifts.iter().map(|mu| mu.iter().map(|&m| density.log_normaliser_ratio(m) - 0.5 * m * m).sum()).collect();
         Ok(Self { density, weights, shifts, offsets, design })
     }
 
@@ -91,14 +93,20 @@ impl Proposal {
             u < acc
         });
         match k.filter(|&k| k < self.shifts.len()) {
-            Some(k) => noise.iter_mut().zip(&self.shifts[k]).for_each(|(x, &m)| *x = self.density.sample_shifted(rng, m)),
+            Some(k) => {
+                noise.iter_mut().zip(&self.shifts[k]).for_each(|(x, &m)| *x = self.density.sample_shifted(rng, m))
+            }
             None => noise.iter_mut().for_each(|x| *x = self.density.sample_shifted(rng, 0.0)),
         }
     }
 
     /// `p(noise) / q(noise)`, the true density over the mixture's.
     pub fn weight(&self, noise: &[f64]) -> f64 {
-        let logs = self.shifts.iter().zip(&self.offsets).map(|(mu, c)| c + noise.iter().zip(mu).map(|(x, m)| x * m).sum::<f64>());
+        let logs = self
+            .shifts
+            .iter()
+            .zip(&self.offsets)
+            .map(|(mu, c)| c + noise.iter().zip(mu).map(|(x, m)| x * m).sum::<f64>());
         let terms: Vec<f64> = logs.chain(std::iter::once(0.0)).collect();
         let top = terms.iter().copied().fold(f64::NEG_INFINITY, f64::max);
         let mix: f64 = terms.iter().zip(&self.weights).map(|(l, w)| w * (l - top).exp()).sum();
@@ -155,7 +163,7 @@ pub fn estimate_with<S: System, P: Policy>(
         if size == 0 {
             break;
         }
-        let round = run_round(system, policy, initial, settings, proposal, next_chunk, size);
+        let round = run_round(system, policy, initial, (settings, proposal), next_chunk, size);
         next_chunk += size.div_ceil(CHUNK);
         sums = add(sums, round);
         if let StopRule::RelativeError(target) = settings.stop {
@@ -186,41 +194,30 @@ pub fn estimate_with<S: System, P: Policy>(
 
 /// `size` samples in chunks from `first_chunk` on, in parallel, summed in
 /// chunk order.
-#[allow(clippy::too_many_arguments)]
 fn run_round<S: System, P: Policy>(
     system: &S,
     policy: &P,
     initial: &InitialDistribution,
-    settings: &CertifySettings,
-    proposal: &Proposal,
+    (settings, proposal): (&CertifySettings, &Proposal),
     first_chunk: u64,
     size: u64,
 ) -> Sums {
-    let chunks = size.div_ceil(CHUNK);
-    let per_chunk: Vec<Sums> = (0..chunks)
-        .into_par_iter()
-        .map(|c| {
-            let rows = CHUNK.min(size - c * CHUNK);
-            let mut rng = stream(settings.seed, Purpose::Certify, IMPORTANCE_STREAM, first_chunk + c);
-            let mut sim = ClosedLoop::new(system, policy, settings.horizon);
-            let mut start = vec![0.0; system.state_dim()];
-            let mut noise = vec![0.0; settings.horizon * system.noise_dim()];
-            let mut sums = Sums { samples: rows, ..Sums::default() };
-            for _ in 0..rows {
-                initial.sample(&mut rng, &mut start);
-                proposal.sample(&mut rng, &mut noise);
-                let score = sim.run(&start, &noise, None);
-                if score.failed() {
-                    let w = proposal.weight(&noise);
-                    sums.failures += 1;
-                    sums.breakdowns += u64::from(score.broke_down);
-                    sums.sum += w;
-                    sums.sum_sq += w * w;
-                }
+    let per_chunk = map_chunks(system, policy, settings, IMPORTANCE_STREAM, first_chunk, size, CHUNK, |w, rows| {
+        let mut sums = Sums { samples: rows, ..Sums::default() };
+        for _ in 0..rows {
+            initial.sample(&mut w.rng, &mut w.start);
+            proposal.sample(&mut w.rng, &mut w.noise);
+            let score = w.sim.run(&w.start, &w.noise, None);
+            if score.failed() {
+                let weight = proposal.weight(&w.noise);
+                sums.failures += 1;
+                sums.breakdowns += u64::from(score.broke_down);
+                sums.sum += weight;
+                sums.sum_sq += weight * weight;
             }
-            sums
-        })
-        .collect();
+        }
+        sums
+    });
     per_chunk.into_iter().fold(Sums::default(), add)
 }
 
@@ -260,12 +257,7 @@ fn result(sums: &Sums, settings: &CertifySettings, search: u64) -> FailureEstima
 /// Steps the target takes, projected from the weights' spread so far.
 fn projected_steps(sums: &Sums, current: &FailureEstimate, target: f64, search: u64, horizon: u64) -> u64 {
     let needed = sums.samples as f64 * (current.relative_error / target).powi(2);
-    let steps = search as f64 + needed * horizon as f64;
-    if steps.is_finite() {
-        steps.ceil() as u64
-    } else {
-        u64::MAX
-    }
+    whole_steps(search as f64 + needed * horizon as f64)
 }
 
 /// The estimator does not apply, and why.
@@ -275,5 +267,5 @@ fn not_applicable(reason: &str) -> CertifyError {
 
 /// A budget error with the partial estimate.
 fn budget_error(partial: FailureEstimate, target: f64, needed: u64, budget: u64) -> CertifyError {
-    CertifyError::Budget { method: Method::Importance.name(), target, needed_steps: needed, budget, partial: Box::new(partial) }
+    CertifyError::budget(Method::Importance.name(), partial, target, needed, budget)
 }

@@ -26,6 +26,7 @@
 //! a seed gives the same certificate on any number of threads.
 
 pub mod beta_quantile;
+pub mod chunks;
 pub mod clopper_pearson;
 pub mod closed_loop;
 pub mod design_point;

@@ -5,16 +5,15 @@
 //! cost is what limits it: 10% relative error takes about
 //! `1.96^2 / (0.01 p_fail)` trajectories, 3.8e7 at `p_fail = 1e-5`.
 
-use super::closed_loop::{check_inputs, ClosedLoop};
-use super::estimate::{relative_error, FailureEstimate, Method};
+use super::chunks::map_chunks;
+use super::closed_loop::check_inputs;
 use super::error::{CertifyError, Result};
+use super::estimate::{relative_error, whole_steps, FailureEstimate, Method};
 use super::{clopper_pearson, CertifySettings, StopRule};
 use crate::initial::InitialDistribution;
 use crate::policy::Policy;
-use crate::rng::{stream, Purpose};
 use crate::stats::Z_95;
 use crate::System;
-use rayon::prelude::*;
 
 /// Trajectories per chunk; chunk `c` draws from stream `(seed, Certify, 0, c)`.
 const CHUNK: u64 = 1024;
@@ -94,29 +93,19 @@ fn run_round<S: System, P: Policy>(
     first_chunk: u64,
     size: u64,
 ) -> Tally {
-    let chunks = size.div_ceil(CHUNK);
-    let per_chunk: Vec<Tally> = (0..chunks)
-        .into_par_iter()
-        .map(|c| {
-            let rows = CHUNK.min(size - c * CHUNK);
-            let mut rng = stream(settings.seed, Purpose::Certify, MC_STREAM, first_chunk + c);
-            let mut sim = ClosedLoop::new(system, policy, settings.horizon);
-            let mut start = vec![0.0; system.state_dim()];
-            let q = system.noise_dim();
-            let mut noise = vec![0.0; settings.horizon * q];
-            let mut tally = Tally { trajectories: rows, ..Tally::default() };
-            for _ in 0..rows {
-                initial.sample(&mut rng, &mut start);
-                for xi in noise.chunks_exact_mut(q.max(1)) {
-                    system.sample_noise(&mut rng, xi);
-                }
-                let score = sim.run(&start, &noise, None);
-                tally.failures += u64::from(score.failed());
-                tally.breakdowns += u64::from(score.broke_down);
+    let per_chunk = map_chunks(system, policy, settings, MC_STREAM, first_chunk, size, CHUNK, |w, rows| {
+        let mut tally = Tally { trajectories: rows, ..Tally::default() };
+        for _ in 0..rows {
+            initial.sample(&mut w.rng, &mut w.start);
+            for xi in w.noise.chunks_exact_mut(system.noise_dim().max(1)) {
+                system.sample_noise(&mut w.rng, xi);
             }
-            tally
-        })
-        .collect();
+            let score = w.sim.run(&w.start, &w.noise, None);
+            tally.failures += u64::from(score.failed());
+            tally.breakdowns += u64::from(score.broke_down);
+        }
+        tally
+    });
     per_chunk.iter().fold(Tally::default(), |acc, t| Tally {
         trajectories: acc.trajectories + t.trajectories,
         failures: acc.failures + t.failures,
@@ -154,15 +143,10 @@ fn needed_trajectories(tally: &Tally, target: f64) -> u64 {
     } else {
         clopper_pearson::upper_bound(0, tally.trajectories, 0.95)
     };
-    let n = (Z_95 / target).powi(2) * (1.0 - p) / p;
-    if n.is_finite() {
-        n.ceil() as u64
-    } else {
-        u64::MAX
-    }
+    whole_steps((Z_95 / target).powi(2) * (1.0 - p) / p)
 }
 
 /// A budget error with the partial estimate.
 fn budget_error(partial: FailureEstimate, target: f64, needed: u64, budget: u64) -> CertifyError {
-    CertifyError::Budget { method: Method::MonteCarlo.name(), target, needed_steps: needed, budget, partial: Box::new(partial) }
+    CertifyError::budget(Method::MonteCarlo.name(), partial, target, needed, budget)
 }

@@ -23,8 +23,8 @@
 //! (at least [`MIN_RUNS`] of them).
 
 use super::closed_loop::{check_inputs, ClosedLoop};
-use super::estimate::{relative_error, FailureEstimate, Method};
 use super::error::{CertifyError, Result};
+use super::estimate::{relative_error, whole_steps, FailureEstimate, Method};
 use super::{student, CertifySettings, StopRule};
 use crate::initial::InitialDistribution;
 use crate::policy::Policy;
@@ -129,7 +129,11 @@ pub fn run<S: System, P: Policy>(
         killed.clear();
         survivors.clear();
         for (i, &s) in swarm.scores.iter().enumerate() {
-            if s <= level { killed.push(i) } else { survivors.push(i) }
+            if s <= level {
+                killed.push(i)
+            } else {
+                survivors.push(i)
+            }
         }
         log_p += (1.0 - killed.len() as f64 / n as f64).ln();
         if survivors.is_empty() || log_p < -MAX_LOG_DECADES {
@@ -253,15 +257,10 @@ fn projected_steps(runs: &[RunResult], current: &FailureEstimate, target: f64) -
     let r = runs.len() as f64;
     let per_run = current.simulated_steps as f64 / r;
     let needed_runs = (r * (current.relative_error / target).powi(2)).max(MIN_RUNS as f64);
-    let steps = needed_runs * per_run;
-    if steps.is_finite() {
-        steps.ceil() as u64
-    } else {
-        u64::MAX
-    }
+    whole_steps(needed_runs * per_run)
 }
 
 /// A budget error with the partial estimate.
 fn budget_error(partial: FailureEstimate, target: f64, needed: u64, budget: u64) -> CertifyError {
-    CertifyError::Budget { method: Method::Splitting.name(), target, needed_steps: needed, budget, partial: Box::new(partial) }
+    CertifyError::budget(Method::Splitting.name(), partial, target, needed, budget)
 }
