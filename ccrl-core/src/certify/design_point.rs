@@ -114,7 +114,7 @@ fn hlrf<S: System, P: Policy>(
     for _ in 0..steps {
         let g = lin.gradient(start, u, t);
         let norm2: f64 = lin.grad_u[..len].iter().map(|x| x * x).sum();
-        if !g.is_finite() || !(norm2 > 0.0) {
+        if !g.is_finite() || !norm2.is_finite() || norm2 <= 0.0 {
             return None;
         }
         if g.abs() <= CONVERGED * norm2.sqrt() {
