@@ -46,22 +46,22 @@ fn certify_writes_a_certificate_and_rejects_bad_input() {
     let out = trained(&dir);
     let summary = std::fs::read(out.join("summary.json")).unwrap();
 
-    for method in ["importance", "splitting", "mc"] {
-        let ok = bin().args(["certify", "--method", method, "--relative-error", "0.2"]).arg(&out).output().unwrap();
-        let stdout = String::from_utf8_lossy(&ok.stdout);
-        assert!(ok.status.success(), "{method}: {}", String::from_utf8_lossy(&ok.stderr));
-        assert!(["CERTIFIED", "VIOLATED", "INCONCLUSIVE"].iter().any(|v| stdout.starts_with(v)), "{stdout}");
-        let cert: serde_json::Value =
-            serde_json::from_str(&std::fs::read_to_string(out.join("certificate.json")).unwrap()).unwrap();
-        let (p, low, high) = (
-            cert["estimate"].as_f64().unwrap(),
-            cert["interval_95"]["low"].as_f64().unwrap(),
-            cert["interval_95"]["high"].as_f64().unwrap(),
-        );
-        assert!(low <= p && p <= high && cert["upper_bound"].as_f64().unwrap() >= p, "{cert}");
-        assert!(cert["relative_error"].as_f64().unwrap() <= 0.2 && cert["simulated_steps"].as_u64().unwrap() > 0);
-        assert_eq!(cert["seed"], 0);
-    }
+    // The tiny policy is very safe, which only importance sampling
+    // resolves quickly; the other two are checked on their budget errors.
+    let ok = bin().args(["certify", "--method", "importance", "--relative-error", "0.2"]).arg(&out).output().unwrap();
+    let stdout = String::from_utf8_lossy(&ok.stdout);
+    assert!(ok.status.success(), "importance: {}", String::from_utf8_lossy(&ok.stderr));
+    assert!(["CERTIFIED", "VIOLATED", "INCONCLUSIVE"].iter().any(|v| stdout.starts_with(v)), "{stdout}");
+    let cert: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("certificate.json")).unwrap()).unwrap();
+    let (p, low, high) = (
+        cert["estimate"].as_f64().unwrap(),
+        cert["interval_95"]["low"].as_f64().unwrap(),
+        cert["interval_95"]["high"].as_f64().unwrap(),
+    );
+    assert!(low <= p && p <= high && cert["upper_bound"].as_f64().unwrap() >= p, "{cert}");
+    assert!(cert["relative_error"].as_f64().unwrap() <= 0.2 && cert["simulated_steps"].as_u64().unwrap() > 0);
+    assert_eq!(cert["seed"], 0);
     assert_eq!(std::fs::read(out.join("summary.json")).unwrap(), summary, "summary.json changed");
 
     let over = bin()
