@@ -12,8 +12,8 @@
 //! `0.2 v_e - 0.05 eps` and the constraint `eps > 2`, i.e. `h(s) = 2 - eps`.
 
 use ccrl_core::bounds::ActionBounds;
-use ccrl_core::noise_density::NoiseDensity;
 use ccrl_core::noise::TruncatedNormal;
+use ccrl_core::noise_density::NoiseDensity;
 use ccrl_core::{Error, Plant, Real, Result, System};
 use rand::Rng;
 use serde::{Deserialize, Serialize};

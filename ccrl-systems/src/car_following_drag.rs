@@ -12,8 +12,8 @@
 //! wandering front car makes the gap drift faster than in the paper's plant.
 
 use ccrl_core::bounds::ActionBounds;
-use ccrl_core::noise_density::NoiseDensity;
 use ccrl_core::noise::TruncatedNormal;
+use ccrl_core::noise_density::NoiseDensity;
 use ccrl_core::{Error, Plant, Real, Result, System};
 use rand::Rng;
 use serde::{Deserialize, Serialize};

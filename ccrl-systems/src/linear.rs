@@ -12,8 +12,8 @@
 //! smooth `h` in a Rust plant; a single row keeps this plant exactly linear.
 
 use ccrl_core::bounds::ActionBounds;
-use ccrl_core::noise_density::NoiseDensity;
 use ccrl_core::noise::{standard_normal, TruncatedNormal};
+use ccrl_core::noise_density::NoiseDensity;
 use ccrl_core::{Error, Plant, Real, Result, System};
 use rand::Rng;
 use serde::{Deserialize, Serialize};

@@ -15,8 +15,8 @@
 //! as `h = theta^2 - theta_max^2`) is what holds it back.
 
 use ccrl_core::bounds::ActionBounds;
-use ccrl_core::noise_density::NoiseDensity;
 use ccrl_core::noise::TruncatedNormal;
+use ccrl_core::noise_density::NoiseDensity;
 use ccrl_core::{Error, Plant, Real, Result, System};
 use rand::Rng;
 use serde::{Deserialize, Serialize};

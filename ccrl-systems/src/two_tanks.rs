@@ -18,8 +18,8 @@
 //! not overflow, `h = h_2 - h_max < 0`.
 
 use ccrl_core::bounds::ActionBounds;
-use ccrl_core::noise_density::NoiseDensity;
 use ccrl_core::noise::TruncatedNormal;
+use ccrl_core::noise_density::NoiseDensity;
 use ccrl_core::{Error, Plant, Real, Result, System};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
