@@ -6,11 +6,13 @@
 //! pipeline (training, gradient checks, deployed controllers) compiled for
 //! that plant type.
 
+use crate::certify_on::CertifyRequest;
 use crate::check::{self, CheckOutcome};
 use crate::config::ExperimentConfig;
 use crate::controller::{DeployOn, Deployed};
 use anyhow::Result;
 use ccrl_core::bounds::ActionBounds;
+use ccrl_core::certify::{CertifyError, FailureEstimate};
 use ccrl_core::initial::InitialDistribution;
 use ccrl_core::policy::Actor;
 use ccrl_core::rng::{stream, Purpose};
@@ -49,6 +51,15 @@ pub trait PlantCommands: Send + Sync {
     /// The deployed controller of `config`'s method; `actor` is the trained
     /// network, needed by every method but SMPC.
     fn deploy(&self, config: &ExperimentConfig, actor: Option<Actor>) -> Result<Box<dyn Deployed>>;
+    /// Estimates the failure probability of `config`'s controller
+    /// (`ccrl-cli certify`); the inner error says why an estimator gave no
+    /// certificate.
+    fn certify(
+        &self,
+        config: &ExperimentConfig,
+        actor: Option<Actor>,
+        request: &CertifyRequest,
+    ) -> Result<std::result::Result<FailureEstimate, CertifyError>>;
 }
 
 /// A plant built from its experiment-file parameters.
@@ -102,5 +113,13 @@ impl<P: Plant> PlantCommands for Built<P> {
     }
     fn deploy(&self, config: &ExperimentConfig, actor: Option<Actor>) -> Result<Box<dyn Deployed>> {
         config.algorithm.visit(DeployOn { system: &self.plant, initial: &config.initial, actor })
+    }
+    fn certify(
+        &self,
+        config: &ExperimentConfig,
+        actor: Option<Actor>,
+        request: &CertifyRequest,
+    ) -> Result<std::result::Result<FailureEstimate, CertifyError>> {
+        crate::certify_on::certify_on(&self.plant, config, actor, request)
     }
 }

@@ -16,6 +16,7 @@
 pub mod activation;
 pub mod adam;
 pub mod bounds;
+pub mod certify;
 pub mod check;
 pub mod error;
 pub mod evaluation;
@@ -25,6 +26,7 @@ pub mod jacobian;
 pub mod memory;
 pub mod mlp;
 pub mod noise;
+pub mod noise_density;
 pub mod plant;
 pub mod policy;
 pub mod real;
