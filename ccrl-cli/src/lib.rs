@@ -4,6 +4,7 @@
 //! own plants on it (`App::new().plant::<Room>("Room").run()`).
 
 pub mod app;
+pub mod batch_plant;
 pub mod bench;
 pub mod check;
 pub mod checkpoint;

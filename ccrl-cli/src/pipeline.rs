@@ -6,6 +6,7 @@
 //! pipeline (training, gradient checks, deployed controllers) compiled for
 //! that plant type.
 
+use crate::batch_plant::BatchPlant;
 use crate::check::{self, CheckOutcome};
 use crate::checkpoint::CheckpointData;
 use crate::config::ExperimentConfig;
@@ -50,6 +51,8 @@ pub trait PlantCommands: Send + Sync {
     /// The deployed controller of `config`'s method; `actor` is the trained
     /// network, needed by every method but SMPC.
     fn deploy(&self, config: &ExperimentConfig, actor: Option<Actor>) -> Result<Box<dyn Deployed>>;
+    /// The plant for batches of copies (environments, foreign policies).
+    fn batch(&self) -> &dyn BatchPlant;
 }
 
 /// A plant built from its experiment-file parameters.
@@ -62,6 +65,11 @@ impl<P: Plant> Built<P> {
     /// Wraps a built plant.
     pub fn new(plant: P) -> Self {
         Self { plant }
+    }
+
+    /// The plant.
+    pub fn plant(&self) -> &P {
+        &self.plant
     }
 }
 
@@ -103,5 +111,8 @@ impl<P: Plant> PlantCommands for Built<P> {
     }
     fn deploy(&self, config: &ExperimentConfig, actor: Option<Actor>) -> Result<Box<dyn Deployed>> {
         Ok(Box::new(OnPlant::new(&self.plant, config, actor)?))
+    }
+    fn batch(&self) -> &dyn BatchPlant {
+        self
     }
 }

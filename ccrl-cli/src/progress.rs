@@ -3,6 +3,15 @@
 use ccrl_algos::observer::{Observer, StopReason};
 use ccrl_algos::record::IterationRecord;
 use indicatif::{ProgressBar, ProgressStyle};
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// Whether bars are drawn at all (an embedding front end may turn them off).
+static SHOWN: AtomicBool = AtomicBool::new(true);
+
+/// Turns the progress bars of later runs in this process on or off.
+pub fn set_shown(shown: bool) {
+    SHOWN.store(shown, Ordering::Relaxed);
+}
 
 /// Observer showing iteration, safe probability, reward estimate, the
 /// method's headline value and ETA on standard error (hidden when it is
@@ -23,6 +32,9 @@ impl Progress {
 
 impl Observer for Progress {
     fn observe_init(&mut self, max_iterations: u64) -> ccrl_algos::Result<()> {
+        if !SHOWN.load(Ordering::Relaxed) {
+            return Ok(());
+        }
         self.bar = ProgressBar::new(max_iterations);
         let style = ProgressStyle::with_template("{elapsed_precise} [{bar:30}] {pos}/{len} ETA {eta} | {msg}")
             .expect("the template is valid")

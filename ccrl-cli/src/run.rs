@@ -44,6 +44,12 @@ pub fn run_with(path: &Path, out: Option<PathBuf>, force: bool, seed: Option<u64
     if let Some(seed) = seed {
         config.seed = seed;
     }
+    run_config(&config, out, force)
+}
+
+/// `ccrl-cli run` on an experiment already read: trains (or, for an online
+/// controller, evaluates) into `out` [default: `results/<name>/`].
+pub fn run_config(config: &ExperimentConfig, out: Option<PathBuf>, force: bool) -> Result<()> {
     let out = out.unwrap_or_else(|| Path::new("results").join(&config.name));
     if !force {
         if out.join(SUMMARY_FILE).exists() {
@@ -67,15 +73,15 @@ pub fn run_with(path: &Path, out: Option<PathBuf>, force: bool, seed: Option<u64
         let _ = std::fs::remove_file(out.join(stale));
     }
     write_atomic(&out.join(EXPERIMENT_FILE), config.to_ron()?.as_bytes())?;
-    for note in experiment_notes(&config)? {
+    for note in experiment_notes(config)? {
         eprintln!("warning: {note}");
     }
     if !config.algorithm.trains() {
         eprintln!("evaluating {} ({}, online, no training) -> {}", config.name, config.algorithm.name(), out.display());
-        return evaluate_online(&config, &out);
+        return evaluate_online(config, &out);
     }
     eprintln!("training {} ({}) -> {}", config.name, config.algorithm.name(), out.display());
-    train(&config, &out, None)
+    train(config, &out, None)
 }
 
 /// `ccrl-cli run --resume DIR`: continues the run in `dir` from its
