@@ -188,8 +188,7 @@ mod tests {
         let config = config();
         let plant = CarFollowing::paper();
         let actor = Actor::new(
-            Mlp::new(&[3, 8, 1], ccrl_core::activation::Activation::Tanh, &mut stream(1, Purpose::Init, 0, 0))
-                .unwrap(),
+            Mlp::new(&[3, 8, 1], ccrl_core::activation::Activation::Tanh, &mut stream(1, Purpose::Init, 0, 0)).unwrap(),
             plant.action_bounds().clone(),
         )
         .unwrap();

@@ -202,7 +202,13 @@ impl EnvCore {
             return Err(CcrlError::new_err("step before reset: call reset() first"));
         }
         let (_, m, _) = self.dims;
-        read_rows(&float64_array(actions, "action")?, "action", m, RowCount::Exactly(self.num_envs), &mut self.actions)?;
+        read_rows(
+            &float64_array(actions, "action")?,
+            "action",
+            m,
+            RowCount::Exactly(self.num_envs),
+            &mut self.actions,
+        )?;
         if !self.autoreset {
             if let Some(i) = self.done.iter().position(|d| *d) {
                 return Err(CcrlError::new_err(format!(

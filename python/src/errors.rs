@@ -15,9 +15,9 @@ create_exception!(
 /// The Python exception for a library error, with the CLI's message.
 pub fn to_py(e: anyhow::Error) -> PyErr {
     let message = format!("{e:#}");
-    let missing = e.chain().any(|c| {
-        c.downcast_ref::<std::io::Error>().is_some_and(|io| io.kind() == std::io::ErrorKind::NotFound)
-    });
+    let missing = e
+        .chain()
+        .any(|c| c.downcast_ref::<std::io::Error>().is_some_and(|io| io.kind() == std::io::ErrorKind::NotFound));
     if missing {
         PyFileNotFoundError::new_err(message)
     } else {

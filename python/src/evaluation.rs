@@ -68,7 +68,10 @@ impl Evaluation {
 
 impl Evaluation {
     /// The estimates from both samples, as `eval` computes them.
-    fn from_samples(samples: &EvaluationSamples, settings: &(SimulationSettings, SimulationSettings)) -> PyResult<Self> {
+    fn from_samples(
+        samples: &EvaluationSamples,
+        settings: &(SimulationSettings, SimulationSettings),
+    ) -> PyResult<Self> {
         let safety = SafetyEstimate::from_outcomes(&samples.safety.outcomes);
         let reward = RewardEstimate::from_outcomes(&samples.reward.outcomes, settings.1.steps)
             .map_err(crate::errors::core_to_py)?;

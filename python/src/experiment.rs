@@ -102,6 +102,11 @@ impl Experiment {
     }
 
     fn __repr__(&self) -> String {
-        format!("Experiment(name={:?}, system={:?}, algorithm={:?})", self.config.name, self.config.system.name(), self.algorithm())
+        format!(
+            "Experiment(name={:?}, system={:?}, algorithm={:?})",
+            self.config.name,
+            self.config.system.name(),
+            self.algorithm()
+        )
     }
 }

@@ -110,7 +110,12 @@ impl Policy {
         let (rows, single) = read_rows(&float64_array(obs, "obs")?, "obs", n, RowCount::Any, &mut self.rows)?;
         if single {
             self.actions.resize(m, 0.0);
-            ccrl_core::policy::Policy::act_one(&self.actor, &self.rows, &mut self.actions[..m], &mut self.scratches[0].1);
+            ccrl_core::policy::Policy::act_one(
+                &self.actor,
+                &self.rows,
+                &mut self.actions[..m],
+                &mut self.scratches[0].1,
+            );
             return Ok(PyArray1::from_slice(py, &self.actions[..m]).into_any());
         }
         to_column_major(&self.rows, rows, n, &mut self.cols);
