@@ -153,6 +153,7 @@ mod tests {
     use ccrl_core::mlp::Mlp;
     use ccrl_core::policy::Actor;
     use ccrl_core::rng::{stream, Purpose};
+    use ccrl_core::System;
     use ccrl_systems::CarFollowing;
 
     /// An actor seen only through [`BatchPolicy`].
