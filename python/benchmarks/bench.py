@@ -69,14 +69,15 @@ class PyCarFollowing(gymnasium.Env):
         return self.state.copy(), reward, False, self.t >= self.horizon, info
 
 
-def median_seconds(fn, repeats: int, inner: int = 1) -> float:
-    """Median over ``repeats`` timings of ``inner`` calls of ``fn``, per call."""
+def median_seconds(fn, repeats: int, inner: int = 1, clock=time.perf_counter) -> float:
+    """Median over ``repeats`` timings of ``inner`` calls of ``fn``, per call,
+    on ``clock`` (wall time by default)."""
     times = []
     for _ in range(repeats):
-        start = time.perf_counter()
+        start = clock()
         for _ in range(inner):
             fn()
-        times.append((time.perf_counter() - start) / inner)
+        times.append((clock() - start) / inner)
     return statistics.median(times)
 
 
@@ -116,12 +117,16 @@ def main() -> None:
     states = np.random.default_rng(0).uniform([4.0, 5.0, 5.0], [6.0, 7.0, 7.0], size=(args.batch, 3))
     policy(states)
     batch = median_seconds(lambda: policy(states), repeats=101)
+    # CPU time of all threads: what the batch costs when the host is shared
+    # and wall time waits for a core.
+    batch_cpu = median_seconds(lambda: policy(states), repeats=101, clock=time.process_time)
     one = states[0].copy()
     single = median_seconds(lambda: policy(one), repeats=31, inner=10_000)
 
     print(f"vector env, {args.envs} copies: ccrl {rust / 1e6:.2f} M steps/s, pure Python {python / 1e3:.1f} k steps/s, "
           f"ratio {rust / python:.0f}x (target >= 50x)")
-    print(f"batched policy({args.batch} states): median {batch * 1e3:.3f} ms (target <= 1 ms)")
+    print(f"batched policy({args.batch} states): median {batch * 1e3:.3f} ms wall, {batch_cpu * 1e3:.3f} ms CPU "
+          f"over all threads (target <= 1 ms wall)")
     print(f"single policy(obs): median {single * 1e6:.2f} us (target <= 5 us)")
     if not math.isfinite(rust / python):
         raise SystemExit("timing failed")

@@ -13,11 +13,53 @@ use pyo3::prelude::*;
 use rayon::prelude::*;
 use std::path::PathBuf;
 
-/// Rows one network pass takes at most: bounds the tape's memory whatever
-/// the batch.
-const MAX_PASS_ROWS: usize = 16_384;
+/// Rows of one network pass: the tape of a pass this size stays in cache,
+/// which makes large batches several times faster than one pass of all rows.
+const PASS_ROWS: usize = 256;
 /// Batches at least this large are split over the threads.
 const PARALLEL_ROWS: usize = 2_048;
+
+/// The buffers one thread uses for its share of a batch.
+struct Part {
+    scratch: ActorScratch,
+    /// One pass's states, column-major.
+    x: Vec<f64>,
+    /// One pass's actions, column-major.
+    a: Vec<f64>,
+    /// The part's actions, column-major over its rows.
+    out: Vec<f64>,
+}
+
+impl Part {
+    fn new(actor: &Actor) -> Self {
+        let (n, m) = (actor.state_dim(), actor.action_dim());
+        Self {
+            scratch: actor.scratch(PASS_ROWS),
+            x: vec![0.0; PASS_ROWS * n],
+            a: vec![0.0; PASS_ROWS * m],
+            out: Vec::new(),
+        }
+    }
+
+    /// Actions of rows `first..first + len` of the column-major batch
+    /// `cols` (`rows` rows) into `self.out`, pass by pass.
+    fn act(&mut self, actor: &Actor, cols: &[f64], rows: usize, first: usize, len: usize) {
+        let (n, m) = (actor.state_dim(), actor.action_dim());
+        self.out.resize(len * m, 0.0);
+        for start in (0..len).step_by(PASS_ROWS) {
+            let pass = PASS_ROWS.min(len - start);
+            for j in 0..n {
+                let from = j * rows + first + start;
+                self.x[j * pass..(j + 1) * pass].copy_from_slice(&cols[from..from + pass]);
+            }
+            let x = MatRef::from_column_major_slice(&self.x[..pass * n], pass, n);
+            actor.act_batch(x, &mut self.a[..pass * m], &mut self.scratch);
+            for k in 0..m {
+                self.out[k * len + start..k * len + start + pass].copy_from_slice(&self.a[k * pass..(k + 1) * pass]);
+            }
+        }
+    }
+}
 
 /// A trained policy network `a = pi(s)`, squashed into the action bounds.
 #[pyclass(module = "ccrl._ccrl")]
@@ -27,8 +69,8 @@ pub struct Policy {
     /// The experiment the run was trained on.
     pub experiment: Experiment,
     dir: PathBuf,
-    /// Per-pass buffers with the rows each holds.
-    scratches: Vec<(usize, ActorScratch)>,
+    /// One set of buffers per thread working on a batch.
+    parts: Vec<Part>,
     rows: Vec<f64>,
     cols: Vec<f64>,
     actions: Vec<f64>,
@@ -54,48 +96,31 @@ pub fn load_policy(run_dir: PathBuf) -> PyResult<Policy> {
 
 impl Policy {
     fn new(actor: Actor, experiment: Experiment, dir: PathBuf) -> Self {
-        let scratches = vec![(1, actor.scratch(1))];
-        Self { actor, experiment, dir, scratches, rows: Vec::new(), cols: Vec::new(), actions: Vec::new() }
+        let parts = vec![Part::new(&actor)];
+        Self { actor, experiment, dir, parts, rows: Vec::new(), cols: Vec::new(), actions: Vec::new() }
     }
 
     /// Actions of the column-major batch `self.cols` into `self.actions`,
-    /// in passes of at most [`MAX_PASS_ROWS`] rows, on every thread when the
-    /// batch is large.
+    /// split over the threads when the batch is large.
     fn act_columns(&mut self, rows: usize) {
-        let (n, m) = (self.actor.state_dim(), self.actor.action_dim());
-        let parts = if rows >= PARALLEL_ROWS { rayon::current_num_threads().max(1) } else { 1 };
-        let pass = rows.div_ceil(parts).min(MAX_PASS_ROWS);
-        let passes = rows.div_ceil(pass);
-        while self.scratches.len() < passes {
-            self.scratches.push((0, self.actor.scratch(0)));
+        let m = self.actor.action_dim();
+        let threads = if rows >= PARALLEL_ROWS { rayon::current_num_threads().max(1) } else { 1 };
+        let span = rows.div_ceil(threads);
+        let parts = rows.div_ceil(span);
+        while self.parts.len() < parts {
+            self.parts.push(Part::new(&self.actor));
         }
+        let (actor, cols) = (&self.actor, &self.cols);
+        self.parts[..parts].par_iter_mut().enumerate().for_each(|(p, part)| {
+            let first = p * span;
+            part.act(actor, cols, rows, first, span.min(rows - first));
+        });
         self.actions.resize(rows * m, 0.0);
-        let actor = &self.actor;
-        let cols = &self.cols;
-        let per_pass: Vec<(usize, Vec<f64>)> = self.scratches[..passes]
-            .par_iter_mut()
-            .enumerate()
-            .map(|(p, (capacity, scratch))| {
-                let first = p * pass;
-                let len = pass.min(rows - first);
-                // A pass reads its rows out of every column of the batch.
-                let mut x = vec![0.0; len * n];
-                for j in 0..n {
-                    x[j * len..(j + 1) * len].copy_from_slice(&cols[j * rows + first..j * rows + first + len]);
-                }
-                if *capacity < len {
-                    *scratch = actor.scratch(pass);
-                    *capacity = pass;
-                }
-                let mut a = vec![0.0; len * m];
-                actor.act_batch(MatRef::from_column_major_slice(&x, len, n), &mut a, scratch);
-                (first, a)
-            })
-            .collect();
-        for (first, a) in per_pass {
-            let len = a.len() / m;
+        for (p, part) in self.parts[..parts].iter().enumerate() {
+            let (first, len) = (p * span, span.min(rows - p * span));
             for k in 0..m {
-                self.actions[k * rows + first..k * rows + first + len].copy_from_slice(&a[k * len..(k + 1) * len]);
+                self.actions[k * rows + first..k * rows + first + len]
+                    .copy_from_slice(&part.out[k * len..(k + 1) * len]);
             }
         }
     }
@@ -114,7 +139,7 @@ impl Policy {
                 &self.actor,
                 &self.rows,
                 &mut self.actions[..m],
-                &mut self.scratches[0].1,
+                &mut self.parts[0].scratch,
             );
             return Ok(PyArray1::from_slice(py, &self.actions[..m]).into_any());
         }
