@@ -6,6 +6,7 @@
 //! pipeline (training, gradient checks, deployed controllers) compiled for
 //! that plant type.
 
+use crate::batch_plant::BatchPlant;
 use crate::certify_on::CertifyRequest;
 use crate::check::{self, CheckOutcome};
 use crate::config::ExperimentConfig;
@@ -60,6 +61,8 @@ pub trait PlantCommands: Send + Sync {
         actor: Option<Actor>,
         request: &CertifyRequest,
     ) -> Result<std::result::Result<FailureEstimate, CertifyError>>;
+    /// The plant for batches of copies (environments, foreign policies).
+    fn batch(&self) -> &dyn BatchPlant;
 }
 
 /// A plant built from its experiment-file parameters.
@@ -72,6 +75,11 @@ impl<P: Plant> Built<P> {
     /// Wraps a built plant.
     pub fn new(plant: P) -> Self {
         Self { plant }
+    }
+
+    /// The plant.
+    pub fn plant(&self) -> &P {
+        &self.plant
     }
 }
 
@@ -121,5 +129,8 @@ impl<P: Plant> PlantCommands for Built<P> {
         request: &CertifyRequest,
     ) -> Result<std::result::Result<FailureEstimate, CertifyError>> {
         crate::certify_on::certify_on(&self.plant, config, actor, request)
+    }
+    fn batch(&self) -> &dyn BatchPlant {
+        self
     }
 }
