@@ -494,21 +494,24 @@ impl<S: System> Context<'_, S> {
     /// `Auto` stores every chunk when that fits and recomputes otherwise.
     fn recomputes(&self, actor: &Actor, critic: &Critic, storage: Storage) -> Result<bool> {
         let stored = self.workspace_bytes(actor, critic);
+        // Either way, every trajectory's safety flag is kept and returned.
+        let flags = self.settings.trajectories as f64 * std::mem::size_of::<bool>() as f64;
         let fields = "trajectories (M), horizon (N) or chunk_size";
+        let check_stored = || crate::memory::check_fits("rollout workspaces", stored + flags, fields);
         match storage {
-            Storage::Stored => crate::memory::check_fits("rollout workspaces", stored, fields).map(|_| false),
-            Storage::Recompute => self.check_pool(stored, fields).map(|_| true),
-            Storage::Auto => match crate::memory::check_fits("rollout workspaces", stored, fields) {
+            Storage::Stored => check_stored().map(|_| false),
+            Storage::Recompute => self.check_pool(stored, flags, fields).map(|_| true),
+            Storage::Auto => match check_stored() {
                 Ok(()) => Ok(false),
-                Err(_) => self.check_pool(stored, fields).map(|_| true),
+                Err(_) => self.check_pool(stored, flags, fields).map(|_| true),
             },
         }
     }
 
     /// The memory check of a pool of [`Self::pool_width`] workspaces.
-    fn check_pool(&self, stored: f64, fields: &str) -> Result<()> {
-        let chunks = self.settings.chunks() as f64;
-        crate::memory::check_fits("rollout workspaces (recomputed)", stored / chunks * self.pool_width() as f64, fields)
+    fn check_pool(&self, stored: f64, flags: f64, fields: &str) -> Result<()> {
+        let pool = stored / self.settings.chunks() as f64 * self.pool_width() as f64;
+        crate::memory::check_fits("rollout workspaces (recomputed)", pool + flags, fields)
     }
 
     /// Workspaces kept when recomputing: one chunk per thread at a time.
