@@ -7,7 +7,6 @@ use crate::Result;
 use ccrl_core::initial::InitialDistribution;
 use ccrl_core::policy::Actor;
 use ccrl_core::{Plant, System};
-use serde::{Serialize, Serializer};
 
 /// CCAC (or FWP, with a fixed penalty) with checked settings.
 #[derive(Debug, Clone, PartialEq)]
@@ -16,11 +15,7 @@ pub struct CcacMethod {
     training: Training,
 }
 
-impl Serialize for CcacMethod {
-    fn serialize<Z: Serializer>(&self, serializer: Z) -> std::result::Result<Z::Ok, Z::Error> {
-        self.config.serialize(serializer)
-    }
-}
+serialize_as_config!(CcacMethod);
 
 impl CcacMethod {
     /// How `config` trains (also that of the policy a shield wraps).
@@ -104,7 +99,7 @@ impl Method for CcacMethod {
     }
 
     fn controller<S: Plant>(&self, _: &S, _: &InitialDistribution, actor: Option<Actor>) -> Result<Actor> {
-        actor.ok_or_else(|| crate::Error::config("policy", "a trained policy is needed"))
+        super::trained(actor)
     }
 }
 
@@ -129,6 +124,6 @@ impl<S: System> MethodTrainer for Ccac<'_, S> {
 }
 
 /// `value` as pretty JSON, the form every saved network takes.
-pub(crate) fn to_json<T: Serialize>(value: &T) -> Result<String> {
+pub(crate) fn to_json<T: serde::Serialize>(value: &T) -> Result<String> {
     serde_json::to_string_pretty(value).map_err(|e| crate::Error::Observer(format!("cannot encode a network: {e}")))
 }

@@ -10,7 +10,6 @@ use ccrl_core::initial::InitialDistribution;
 use ccrl_core::policy::Actor;
 use ccrl_core::simulator::Simulator;
 use ccrl_core::Plant;
-use serde::{Serialize, Serializer};
 
 /// MF-PD with checked settings.
 #[derive(Debug, Clone, PartialEq)]
@@ -19,11 +18,7 @@ pub struct MfpdMethod {
     training: Training,
 }
 
-impl Serialize for MfpdMethod {
-    fn serialize<Z: Serializer>(&self, serializer: Z) -> std::result::Result<Z::Ok, Z::Error> {
-        self.config.serialize(serializer)
-    }
-}
+serialize_as_config!(MfpdMethod);
 
 impl MethodInfo for MfpdMethod {
     fn name(&self) -> String {
@@ -87,7 +82,7 @@ impl Method for MfpdMethod {
     }
 
     fn controller<S: Plant>(&self, _: &S, _: &InitialDistribution, actor: Option<Actor>) -> Result<Actor> {
-        actor.ok_or_else(|| crate::Error::config("policy", "a trained policy is needed"))
+        super::trained(actor)
     }
 }
 

@@ -13,7 +13,7 @@ use ccrl_core::bounds::ActionBounds;
 use ccrl_core::initial::InitialDistribution;
 use ccrl_core::policy::{Actor, Policy};
 use ccrl_core::{Plant, System};
-use serde::{Deserialize, Serialize, Serializer};
+use serde::{Deserialize, Serialize};
 
 /// The shielding method as an experiment file gives it: how its
 /// unconstrained policy is trained and how it is shielded.
@@ -41,11 +41,7 @@ pub struct ShieldMethod {
     training: Training,
 }
 
-impl Serialize for ShieldMethod {
-    fn serialize<Z: Serializer>(&self, serializer: Z) -> std::result::Result<Z::Ok, Z::Error> {
-        self.config.serialize(serializer)
-    }
-}
+serialize_as_config!(ShieldMethod);
 
 impl MethodInfo for ShieldMethod {
     fn name(&self) -> String {
@@ -123,7 +119,7 @@ impl Method for ShieldMethod {
             Some(a) => ConstantBackup { action: a.clone() },
             None => ConstantBackup::most_reducing_bound(system, &initial.moments().0, c.shield.look_ahead),
         };
-        let actor = actor.ok_or_else(|| Error::config("policy", "a trained policy is needed"))?;
+        let actor = super::trained(actor)?;
         Shield::new(system.clone(), actor, backup, c.policy.delta, c.policy.horizon, c.shield.clone())
     }
 }

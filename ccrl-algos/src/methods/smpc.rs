@@ -11,7 +11,6 @@ use ccrl_core::activation::Activation;
 use ccrl_core::initial::InitialDistribution;
 use ccrl_core::policy::Actor;
 use ccrl_core::{Plant, System};
-use serde::{Serialize, Serializer};
 
 /// SMPC with checked settings.
 #[derive(Debug, Clone, PartialEq)]
@@ -19,11 +18,7 @@ pub struct SmpcMethod {
     config: SmpcConfig,
 }
 
-impl Serialize for SmpcMethod {
-    fn serialize<Z: Serializer>(&self, serializer: Z) -> std::result::Result<Z::Ok, Z::Error> {
-        self.config.serialize(serializer)
-    }
-}
+serialize_as_config!(SmpcMethod);
 
 impl MethodInfo for SmpcMethod {
     fn name(&self) -> String {
