@@ -120,6 +120,8 @@ def main() -> None:
     # CPU time of all threads: what the batch costs when the host is shared
     # and wall time waits for a core.
     batch_cpu = median_seconds(lambda: policy(states), repeats=101, clock=time.process_time)
+    policy(states, precision="f32")
+    batch32 = median_seconds(lambda: policy(states, precision="f32"), repeats=101)
     one = states[0].copy()
     single = median_seconds(lambda: policy(one), repeats=31, inner=10_000)
 
@@ -127,6 +129,7 @@ def main() -> None:
           f"ratio {rust / python:.0f}x (target >= 50x)")
     print(f"batched policy({args.batch} states): median {batch * 1e3:.3f} ms wall, {batch_cpu * 1e3:.3f} ms CPU "
           f"over all threads (target <= 1 ms wall)")
+    print(f"batched policy({args.batch} states, precision=\"f32\"): median {batch32 * 1e3:.3f} ms wall")
     print(f"single policy(obs): median {single * 1e6:.2f} us (target <= 5 us)")
     if not math.isfinite(rust / python):
         raise SystemExit("timing failed")

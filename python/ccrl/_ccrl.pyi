@@ -2,7 +2,7 @@
 
 from os import PathLike
 from pathlib import Path
-from typing import Any, Callable, Optional, Union
+from typing import Any, Callable, Literal, Optional, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -50,10 +50,13 @@ class Experiment:
 class Policy:
     """A trained network ``a = pi(s)`` loaded from a run folder."""
 
-    def __call__(self, obs: _Array) -> _Array:
+    def __call__(self, obs: _Array, *, precision: Literal["f64", "f32"] = "f64") -> _Array:
         """Actions for one observation ``(n,)`` -> ``(m,)`` or a batch ``(B, n)`` ->
         ``(B, m)``; float64 only (``TypeError`` names another dtype), finite values
-        only (``ValueError``)."""
+        only (``ValueError``). ``precision="f32"`` runs a batch's network passes
+        in single precision, as training does (about twice as fast; actions
+        within about 1e-6 of their range of f64's); one observation is always
+        computed in f64."""
     @property
     def state_dim(self) -> int: ...
     @property

@@ -49,6 +49,18 @@ def test_a_policy_answers_one_observation_and_a_batch_alike(run):
     np.testing.assert_array_equal(big[::200], batch)
 
 
+def test_a_batch_in_single_precision_is_close_to_double(run):
+    policy = ccrl.load_policy(run.path)
+    states = np.random.default_rng(1).uniform([4, 5, 5], [6, 7, 7], size=(5000, 3))
+    double, single = policy(states), policy(states, precision="f32")
+    # Single-precision passes: about 1e-7 relative per operation; the
+    # actions span a range of 7.
+    np.testing.assert_allclose(single, double, rtol=0, atol=1e-4)
+    assert np.max(np.abs(single - double)) > 0, "the f32 path must not be the f64 one"
+    with pytest.raises(ValueError, match="precision"):
+        policy(states, precision="f16")
+
+
 def test_evaluate_of_a_loaded_policy_equals_cli_eval(run, cli, copy_of):
     folder = copy_of(run)
     out = subprocess.run([cli, "eval", str(folder), "--trajectories", "300"], capture_output=True, text=True)
