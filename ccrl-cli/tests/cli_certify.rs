@@ -5,35 +5,21 @@
 
 mod common;
 
-use common::{bin, temp_dir};
+use common::{bin, temp_dir, TINY};
 use std::path::Path;
 
-const TINY: &str = r#"(
-    name: "tiny_certify",
-    seed: 3,
-    system: CarFollowing(()),
-    initial: UniformBox(low: [4.0, 5.0, 5.0], high: [6.0, 7.0, 7.0]),
-    algorithm: Ccac((
-        delta: 0.1,
-        trajectories: 256,
-        horizon: 20,
-        chunk_size: 64,
-        gamma: 0.98,
-        eta: 10.0,
-        weighting: Relative,
-        actor: (hidden: [16, 16], activation: Relu),
-        critic: (hidden: [16, 16], activation: Relu),
-        actor_lr: Exponential(start: 1e-3, end: 1e-4, iterations: 20),
-        critic_lr: Constant(1e-3),
-        stop: (max_iterations: 20),
-    )),
-    evaluation: (trajectories: 2000, reward_steps: 50, reward_trajectories: 200, chunk_size: 250),
-)"#;
+/// The shared tiny experiment, with a name, seed and sizes of its own.
+fn tiny() -> String {
+    TINY.replace("name: \"tiny\"", "name: \"tiny_certify\"")
+        .replace("seed: 7", "seed: 3")
+        .replace("iterations: 30", "iterations: 20")
+        .replace("reward_steps: 100, reward_trajectories: 500", "reward_steps: 50, reward_trajectories: 200")
+}
 
 /// Trains the tiny run into `dir/out`.
 fn trained(dir: &Path) -> std::path::PathBuf {
     let exp = dir.join("tiny.ron");
-    std::fs::write(&exp, TINY).unwrap();
+    std::fs::write(&exp, tiny()).unwrap();
     let out = dir.join("out");
     let run = bin().arg("run").arg(&exp).arg("--out").arg(&out).output().unwrap();
     assert!(run.status.success(), "run failed: {}", String::from_utf8_lossy(&run.stderr));

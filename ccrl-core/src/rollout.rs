@@ -532,7 +532,6 @@ impl<S: System> Context<'_, S> {
         let width = if recompute { self.pool_width() } else { self.settings.chunks() };
         let shapes = (actor.net.sizes().to_vec(), critic.net.sizes().to_vec());
         if spaces.chunks.len() != width || spaces.shapes != shapes {
-            spaces.chunks.clear();
             spaces.chunks = (0..width)
                 .into_par_iter()
                 .map(|_| Workspace::new(self.system, actor, critic, self.settings.chunk_size, &self.settings))
