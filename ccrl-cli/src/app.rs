@@ -14,9 +14,11 @@
 //! `check`, `suite`, `report` and `bench` work on them as on the shipped
 //! plants.
 
+use crate::bench_training::TrainingBenchPlan;
 use crate::error::EXIT_INPUT;
 use crate::plant_registry::{self, PlantRegistry, RegistryError};
 use crate::run;
+use ccrl_core::scalar::Precision;
 use ccrl_core::Plant;
 use clap::{CommandFactory, FromArgMatches, Parser, Subcommand};
 use std::ffi::OsString;
@@ -169,6 +171,24 @@ enum Command {
         /// Also time SMPC at this prediction horizon.
         #[arg(long, default_value_t = 20)]
         short_horizon: usize,
+        /// Time whole training iterations of the CCAC experiment TARGET
+        /// instead, against their matrix-product floor: writes
+        /// training_time.md and training_time.csv.
+        #[arg(long)]
+        training: bool,
+        /// With --training: timed iterations per variant.
+        #[arg(long, default_value_t = 12)]
+        iterations: usize,
+        /// With --training: untimed iterations per variant first.
+        #[arg(long, default_value_t = 2)]
+        warmup: usize,
+        /// With --training: thread counts, comma-separated.
+        #[arg(long, value_delimiter = ',', default_value = "1,2")]
+        threads: Vec<usize>,
+        /// With --training: number types of the actor's passes,
+        /// comma-separated (f32, f64).
+        #[arg(long, value_delimiter = ',', default_value = "f32,f64", value_parser = parse_precision)]
+        precision: Vec<Precision>,
     },
     /// Re-evaluate the policy saved in a run folder and print the summary
     /// (and, at the experiment's own sample size, rewrite outcomes.csv).
@@ -201,7 +221,11 @@ fn execute(command: Command) -> ExitCode {
         }
         Command::Eval { dir, trajectories } => run::eval(&dir, trajectories),
         Command::Certify { dir, args } => crate::certify::certify(&dir, &args),
-        Command::Bench { target, out, trajectories, short_horizon } => {
+        Command::Bench { target, out, training: true, iterations, warmup, threads, precision, .. } => {
+            let plan = TrainingBenchPlan { iterations, warmup, threads, precisions: precision };
+            crate::bench_training::bench_training(&target, out, &plan).map(|_| ())
+        }
+        Command::Bench { target, out, trajectories, short_horizon, .. } => {
             crate::bench::bench(&target, out, trajectories, Some(short_horizon)).map(|_| ())
         }
         Command::Check { experiment, samples, directions } => {
@@ -218,5 +242,14 @@ fn execute(command: Command) -> ExitCode {
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => crate::error::report(&e),
+    }
+}
+
+/// Reads `f32` or `f64`.
+fn parse_precision(text: &str) -> std::result::Result<Precision, String> {
+    match text {
+        "f32" => Ok(Precision::F32),
+        "f64" => Ok(Precision::F64),
+        other => Err(format!("{other:?}: expected f32 or f64")),
     }
 }

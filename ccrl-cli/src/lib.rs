@@ -6,6 +6,7 @@
 pub mod app;
 pub mod batch_plant;
 pub mod bench;
+pub mod bench_training;
 pub mod certify;
 pub mod certify_on;
 pub mod check;

@@ -7,6 +7,7 @@
 //! that plant type.
 
 use crate::batch_plant::BatchPlant;
+use crate::bench_training::{IterationTiming, TrainingBenchPlan};
 use crate::certify_on::CertifyRequest;
 use crate::check::{self, CheckOutcome};
 use crate::config::ExperimentConfig;
@@ -63,6 +64,9 @@ pub trait PlantCommands: Send + Sync {
     ) -> Result<std::result::Result<FailureEstimate, CertifyError>>;
     /// The plant for batches of copies (environments, foreign policies).
     fn batch(&self) -> &dyn BatchPlant;
+    /// Times whole training iterations of `config`'s CCAC method
+    /// (`ccrl-cli bench --training`).
+    fn bench_training(&self, config: &ExperimentConfig, plan: &TrainingBenchPlan) -> Result<Vec<IterationTiming>>;
 }
 
 /// A plant built from its experiment-file parameters.
@@ -132,5 +136,8 @@ impl<P: Plant> PlantCommands for Built<P> {
     }
     fn batch(&self) -> &dyn BatchPlant {
         self
+    }
+    fn bench_training(&self, config: &ExperimentConfig, plan: &TrainingBenchPlan) -> Result<Vec<IterationTiming>> {
+        crate::bench_training::bench_training_on(&self.plant, config, plan)
     }
 }

@@ -29,6 +29,7 @@ pub mod noise;
 pub mod noise_density;
 pub mod plant;
 pub mod policy;
+pub mod product_meter;
 pub mod real;
 pub mod rng;
 pub mod rollout;

@@ -85,7 +85,10 @@ macro_rules! net_scalar {
             #[inline]
             fn gemm(dst: MatMut<'_, Self>, accumulate: bool, lhs: MatRef<'_, Self>, rhs: MatRef<'_, Self>) {
                 let accum = if accumulate { Accum::Add } else { Accum::Replace };
-                matmul(dst, accum, lhs, rhs, 1.0, Par::Seq);
+                let cols = dst.ncols();
+                $crate::product_meter::metered(cols, accumulate, lhs, rhs, || {
+                    matmul(dst, accum, lhs, rhs, 1.0, Par::Seq)
+                });
             }
         }
     };

@@ -1,0 +1,245 @@
+//! `ccrl-cli bench --training`: the time of one whole CCAC training
+//! iteration (rollout, adjoint, critic step and both Adam steps) exactly as
+//! `run` executes it, set against the time its dense products alone would
+//! take.
+//!
+//! Each variant (number type of the actor's passes, thread count) gets a
+//! trainer of its own, and the variants take turns, one iteration each, so
+//! that a shared machine's slow spells fall on all of them alike; medians
+//! are reported. One further iteration per variant runs with the
+//! [`product_meter`] on: it counts every product's shape and the time spent
+//! in products. Each shape is then timed alone on one thread, and the
+//! product floor is the sum of count times isolated time, divided by the
+//! thread count: what the iteration would take if it did nothing but its
+//! products, perfectly spread over the threads.
+
+use crate::config::{AlgorithmConfig, ExperimentConfig};
+use crate::run::InputError;
+use anyhow::{Context, Result};
+use ccrl_algos::method::Method;
+use ccrl_algos::methods::ccac::CcacMethod;
+use ccrl_algos::trainer::Trainer;
+use ccrl_core::product_meter::{self, ProductShape, ProductTally};
+use ccrl_core::scalar::Precision;
+use ccrl_core::Plant;
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// What `bench --training` measures.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TrainingBenchPlan {
+    /// Timed iterations per variant.
+    pub iterations: usize,
+    /// Untimed iterations per variant first (allocation, caches).
+    pub warmup: usize,
+    /// Thread counts.
+    pub threads: Vec<usize>,
+    /// Number types of the actor's batched passes.
+    pub precisions: Vec<Precision>,
+}
+
+impl TrainingBenchPlan {
+    /// Checks the plan, naming the command-line option at fault.
+    pub fn validate(&self) -> Result<()> {
+        let fail = |msg: &str| Err(InputError(anyhow::anyhow!("{msg}")).into());
+        if self.iterations == 0 {
+            return fail("--iterations: must be at least 1");
+        }
+        if self.threads.is_empty() || self.threads.contains(&0) {
+            return fail("--threads: give one or more thread counts, each at least 1");
+        }
+        if self.precisions.is_empty() {
+            return fail("--precision: give f32, f64 or both");
+        }
+        Ok(())
+    }
+}
+
+/// One variant's figures.
+#[derive(Debug, Clone, PartialEq)]
+pub struct IterationTiming {
+    /// Number type of the actor's passes.
+    pub precision: Precision,
+    /// Threads.
+    pub threads: usize,
+    /// Seconds of each timed iteration, in order.
+    pub seconds: Vec<f64>,
+    /// Median of `seconds`.
+    pub median: f64,
+    /// Floating-point operations of one iteration's products.
+    pub flops: f64,
+    /// Seconds the products would take alone, spread over the threads.
+    pub floor: f64,
+    /// Share of the metered iteration's thread time spent in products.
+    pub product_share: f64,
+}
+
+impl IterationTiming {
+    /// The median as a multiple of the product floor.
+    pub fn floor_multiple(&self) -> f64 {
+        self.median / self.floor
+    }
+
+    /// The isolated products' rate, GFLOP/s per thread.
+    pub fn product_rate(&self) -> f64 {
+        self.flops / (self.floor * self.threads as f64) / 1e9
+    }
+}
+
+/// `ccrl-cli bench --training EXPERIMENT [--out DIR]`: measures and writes
+/// `training_time.md` and `training_time.csv` [default: `results/<name>/`].
+pub fn bench_training(path: &Path, out: Option<PathBuf>, plan: &TrainingBenchPlan) -> Result<Vec<IterationTiming>> {
+    plan.validate()?;
+    let config = ExperimentConfig::load(path).map_err(InputError)?;
+    if !matches!(config.algorithm, AlgorithmConfig::Ccac(_)) {
+        let name = config.algorithm.name();
+        return Err(InputError(anyhow::anyhow!(
+            "{}: algorithm: bench --training times CCAC's iteration (Ccac or CcacPi, FWP included); this experiment's is {name}",
+            path.display()
+        ))
+        .into());
+    }
+    let timings = config.system.commands().map_err(|e| InputError(e.into()))?.bench_training(&config, plan)?;
+    let out = out.unwrap_or_else(|| Path::new("results").join(&config.name));
+    std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
+    let md = markdown(&config, plan, &timings);
+    std::fs::write(out.join("training_time.md"), &md).with_context(|| format!("cannot write {}", out.display()))?;
+    std::fs::write(out.join("training_time.csv"), csv(&timings))
+        .with_context(|| format!("cannot write {}", out.display()))?;
+    print!("{md}");
+    eprintln!("wrote {}", out.join("training_time.md").display());
+    Ok(timings)
+}
+
+/// [`bench_training`] on plant type `S`.
+pub(crate) fn bench_training_on<S: Plant>(
+    system: &S,
+    config: &ExperimentConfig,
+    plan: &TrainingBenchPlan,
+) -> Result<Vec<IterationTiming>> {
+    let AlgorithmConfig::Ccac(method) = &config.algorithm else {
+        anyhow::bail!("bench --training needs a CCAC experiment");
+    };
+    let variants: Vec<(Precision, usize)> =
+        plan.precisions.iter().flat_map(|&p| plan.threads.iter().map(move |&t| (p, t))).collect();
+    let mut runs = Vec::with_capacity(variants.len());
+    for &(precision, threads) in &variants {
+        let mut c = method.config().clone();
+        c.precision = precision;
+        let checked = CcacMethod::check(c, "algorithm").map_err(|e| InputError(e.into()))?;
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
+        let trainer = checked.trainer(system, &config.initial, config.seed, None).map_err(|e| InputError(e.into()))?;
+        runs.push((pool, trainer, Vec::<f64>::with_capacity(plan.iterations)));
+    }
+    for round in 0..plan.warmup + plan.iterations {
+        for (pool, trainer, seconds) in runs.iter_mut() {
+            let start = Instant::now();
+            pool.install(|| trainer.next_iter())?;
+            if round >= plan.warmup {
+                seconds.push(start.elapsed().as_secs_f64());
+            }
+        }
+        eprintln!("round {} of {}", round + 1, plan.warmup + plan.iterations);
+    }
+    let mut isolated = BTreeMap::new();
+    let mut timings = Vec::with_capacity(runs.len());
+    for ((precision, threads), (pool, mut trainer, seconds)) in variants.into_iter().zip(runs) {
+        product_meter::start();
+        let start = Instant::now();
+        let metered = pool.install(|| trainer.next_iter());
+        let wall = start.elapsed().as_secs_f64();
+        let tally = product_meter::stop();
+        metered?;
+        let floor = floor_seconds(&tally, &mut isolated) / threads as f64;
+        timings.push(IterationTiming {
+            precision,
+            threads,
+            median: median(&seconds),
+            seconds,
+            flops: tally.flops(),
+            floor,
+            product_share: tally.seconds / (wall * threads as f64),
+        });
+    }
+    Ok(timings)
+}
+
+/// Seconds the tallied products take on one thread at their isolated
+/// speed; `isolated` keeps each shape's time across variants.
+fn floor_seconds(tally: &ProductTally, isolated: &mut BTreeMap<ProductShape, f64>) -> f64 {
+    tally
+        .calls
+        .iter()
+        .map(|(shape, &calls)| {
+            let t = *isolated.entry(*shape).or_insert_with(|| product_meter::time_per_call(shape, 2e-3));
+            t * calls as f64
+        })
+        .sum()
+}
+
+fn median(xs: &[f64]) -> f64 {
+    let mut v = xs.to_vec();
+    v.sort_by(f64::total_cmp);
+    let n = v.len();
+    if n % 2 == 1 {
+        v[n / 2]
+    } else {
+        0.5 * (v[n / 2 - 1] + v[n / 2])
+    }
+}
+
+fn precision_name(p: Precision) -> &'static str {
+    match p {
+        Precision::F32 => "f32",
+        Precision::F64 => "f64",
+    }
+}
+
+fn markdown(config: &ExperimentConfig, plan: &TrainingBenchPlan, timings: &[IterationTiming]) -> String {
+    let mut md = format!(
+        "# One training iteration of {}\n\nMedian over {} iterations per variant (after {} untimed), the variants taking turns. Floor: the iteration's own products (counted on one metered iteration) timed alone on one thread, divided by the threads.\n\n| actor passes | threads | median (s) | min–max (s) | GFLOP | floor (s) | × floor | in products | product rate (GFLOP/s per thread) |\n|---|---|---|---|---|---|---|---|---|\n",
+        config.name, plan.iterations, plan.warmup
+    );
+    for t in timings {
+        let (lo, hi) = t.seconds.iter().fold((f64::INFINITY, 0.0f64), |(l, h), &s| (l.min(s), h.max(s)));
+        let _ = writeln!(
+            md,
+            "| {} | {} | {:.4} | {lo:.4}–{hi:.4} | {:.2} | {:.4} | {:.2} | {:.0}% | {:.1} |",
+            precision_name(t.precision),
+            t.threads,
+            t.median,
+            t.flops / 1e9,
+            t.floor,
+            t.floor_multiple(),
+            100.0 * t.product_share,
+            t.product_rate()
+        );
+    }
+    for p in &plan.precisions {
+        let of = |n| timings.iter().find(|t| t.precision == *p && t.threads == n).map(|t| t.median);
+        if let (Some(one), Some(two)) = (of(1), of(2)) {
+            let _ = writeln!(md, "\n{}: 1 to 2 threads, {:.2}x faster.", precision_name(*p), one / two);
+        }
+    }
+    md
+}
+
+fn csv(timings: &[IterationTiming]) -> String {
+    let mut s = String::from("precision,threads,median_seconds,flops,floor_seconds,floor_multiple,product_share\n");
+    for t in timings {
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{},{},{}",
+            precision_name(t.precision),
+            t.threads,
+            t.median,
+            t.flops,
+            t.floor,
+            t.floor_multiple(),
+            t.product_share
+        );
+    }
+    s
+}

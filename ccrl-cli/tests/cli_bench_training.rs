@@ -1,0 +1,61 @@
+//! End-to-end: `ccrl-cli bench --training` on the tiny experiment writes its
+//! tables with a product count that matches the networks' shapes, and
+//! refuses what it cannot time.
+
+mod common;
+
+use common::{bin, temp_dir, TINY};
+
+/// Floating-point operations of one tiny iteration's actor products:
+/// forward, weight gradient and input gradient (three products per layer)
+/// for every trajectory and step.
+fn tiny_actor_flops() -> f64 {
+    let (trajectories, horizon) = (256.0, 20.0);
+    // 3 -> 16 -> 16 -> 1: multiply-adds per sample.
+    let macs = 3.0 * 16.0 + 16.0 * 16.0 + 16.0;
+    3.0 * 2.0 * macs * trajectories * horizon
+}
+
+#[test]
+fn times_iterations_and_counts_their_products() {
+    let dir = temp_dir("bench-training");
+    let exp = dir.join("tiny.ron");
+    std::fs::write(&exp, TINY).unwrap();
+    let out = dir.join("out");
+    let status = bin()
+        .args(["bench", "--training", "--iterations", "2", "--warmup", "0", "--threads", "1,2", "--out"])
+        .arg(&out)
+        .arg(&exp)
+        .output()
+        .unwrap();
+    assert!(status.status.success(), "{}", String::from_utf8_lossy(&status.stderr));
+    let csv = std::fs::read_to_string(out.join("training_time.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 4, "f32 and f64 on 1 and 2 threads:\n{csv}");
+    for row in &rows {
+        let num = |i: usize| row[i].parse::<f64>().unwrap();
+        let (median, flops, floor) = (num(2), num(3), num(4));
+        // The critic's products come on top of the actor's, and are far
+        // fewer: the count must lie between the actor's and twice it.
+        let actor = tiny_actor_flops();
+        assert!(flops > actor && flops < 2.0 * actor, "{flops} against the actor's {actor}");
+        assert!(median > 0.0 && floor > 0.0, "{row:?}");
+    }
+    assert!(std::fs::read_to_string(out.join("training_time.md")).unwrap().contains("| f32 | 2 |"));
+}
+
+#[test]
+fn refuses_online_methods_and_bad_options() {
+    let dir = temp_dir("bench-training-bad");
+    let exp = dir.join("tiny.ron");
+    std::fs::write(&exp, TINY).unwrap();
+    let zero = bin().args(["bench", "--training", "--threads", "0"]).arg(&exp).output().unwrap();
+    assert_eq!(zero.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&zero.stderr).contains("--threads"));
+    let smpc = dir.join("smpc.ron");
+    std::fs::write(&smpc, std::fs::read_to_string("../experiments/car_following_smpc_90.ron").unwrap()).unwrap();
+    let online = bin().args(["bench", "--training"]).arg(&smpc).output().unwrap();
+    assert_eq!(online.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&online.stderr);
+    assert!(err.contains("algorithm") && err.contains("SMPC"), "{err}");
+}
