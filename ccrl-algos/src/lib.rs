@@ -21,6 +21,8 @@
 //! - [`smpc`]: stochastic-tube model predictive control;
 //! - [`shield`]: a policy's action projected onto the actions a backup
 //!   controller can keep safe;
+//! - [`online`]: the base both stand on: the one tightening rule, the row
+//!   builder, the soft QP, the shared state, counters and batching;
 //! - [`qp`] (Clarabel), [`tube`] and [`reward_model`]: the QPs, the
 //!   linearised noise propagation and the local reward model they share.
 
@@ -35,6 +37,7 @@ pub mod methods;
 pub mod mfpd;
 pub mod network;
 pub mod observer;
+pub mod online;
 pub mod penalty;
 pub mod qp;
 pub mod record;

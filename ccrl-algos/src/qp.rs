@@ -49,6 +49,11 @@ impl SparsePattern {
         self.entries.len()
     }
 
+    /// Entry `(row, col)` of handle `h`.
+    pub(crate) fn entry(&self, h: usize) -> (usize, usize) {
+        self.entries[h]
+    }
+
     /// Whether no entry is declared.
     pub fn is_empty(&self) -> bool {
         self.entries.is_empty()
@@ -224,6 +229,11 @@ impl Qp {
     /// Number of constraint rows.
     pub fn constraints(&self) -> usize {
         self.a_pattern.rows
+    }
+
+    /// The patterns of `P` and `A`.
+    pub(crate) fn patterns(&self) -> (&SparsePattern, &SparsePattern) {
+        (&self.p_pattern, &self.a_pattern)
     }
 
     /// Solves with `P` values `p` and `A` values `a` (by handle), linear

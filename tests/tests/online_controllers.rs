@@ -2,6 +2,7 @@
 //! variance of a linear plant, the closed-loop constraint in a Monte Carlo
 //! check, infeasible starts, and action bounds under arbitrary inputs.
 
+use ccrl_algos::online::OnlineController;
 use ccrl_algos::qp::QpSettings;
 use ccrl_algos::shield::{ConstantBackup, Shield, ShieldConfig};
 use ccrl_algos::smpc::{Smpc, SmpcConfig};
@@ -108,6 +109,9 @@ fn tightening_is_the_boole_quantile() {
 fn smpc_h20(delta: f64) -> Smpc<CarFollowing> {
     let mut config = SmpcConfig::new(delta, 80, 0.98);
     config.prediction_horizon = 20;
+    // The risk split over the 20 predicted steps, as these tests were
+    // written for (the default splits over the episode's 80).
+    config.risk_steps = Some(20);
     Smpc::new(CarFollowing::paper(), config).unwrap()
 }
 

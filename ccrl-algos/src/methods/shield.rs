@@ -6,6 +6,7 @@ use super::ccac::CcacMethod;
 use crate::ccac::{Ccac, CcacConfig, CcacState};
 use crate::controller_stats::ControllerStats;
 use crate::method::{CheckSetup, DeployedPolicy, Method, MethodInfo, Training};
+use crate::online::OnlineController;
 use crate::penalty::PenaltyRule;
 use crate::shield::{Backup, ConstantBackup, Shield, ShieldConfig};
 use crate::{Error, Result};
@@ -126,9 +127,9 @@ impl Method for ShieldMethod {
 
 impl<S: System, P: Policy, B: Backup> DeployedPolicy for Shield<S, P, B> {
     fn stats(&self) -> Option<ControllerStats> {
-        Some(Shield::stats(self))
+        Some(OnlineController::stats(self))
     }
     fn reset_stats(&self) {
-        Shield::reset_stats(self)
+        OnlineController::reset_stats(self)
     }
 }

@@ -5,6 +5,7 @@ use super::CHECK_ETA;
 use crate::controller_stats::ControllerStats;
 use crate::method::{CheckSetup, DeployedPolicy, Method, MethodInfo, Training, Untrained};
 use crate::network::NetworkConfig;
+use crate::online::OnlineController;
 use crate::smpc::{Smpc, SmpcConfig};
 use crate::{Error, Result};
 use ccrl_core::activation::Activation;
@@ -73,9 +74,9 @@ impl Method for SmpcMethod {
 
 impl<S: System> DeployedPolicy for Smpc<S> {
     fn stats(&self) -> Option<ControllerStats> {
-        Some(Smpc::stats(self))
+        Some(OnlineController::stats(self))
     }
     fn reset_stats(&self) {
-        Smpc::reset_stats(self)
+        OnlineController::reset_stats(self)
     }
 }
