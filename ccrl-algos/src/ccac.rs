@@ -8,7 +8,7 @@
 //! moves the actor along
 //! `grad J_r - max(1 - delta - p_s, 0) b_k grad J_c` combined by the chosen
 //! [`Weighting`]; both gradients come exactly from the adjoint pass through
-//! the dynamics ([`ccrl_core::rollout`]).
+//! the dynamics ([`ccrl_core::rollout`], with [`crate::ccac_objective`]).
 //!
 //! # Requirements on the problem
 //! A [`System`] whose `step`, `reward` and `constraint` are differentiable
@@ -19,6 +19,8 @@
 //! Paper section III; the weightings and their known behaviour are
 //! documented on [`Weighting`].
 
+use crate::ccac_objective::{ConstraintCost, CriticStates, ObjectiveSettings};
+use crate::ccac_rollout::{ActorGradient, CcacRollout, GradientRequest};
 use crate::executor::StopRule;
 use crate::network::{InputScaling, NetworkConfig};
 use crate::penalty::{PenaltyRule, Weighting};
@@ -30,9 +32,7 @@ use ccrl_core::initial::InitialDistribution;
 use ccrl_core::input_map::InputMap;
 use ccrl_core::policy::{Actor, Critic};
 use ccrl_core::rng::{stream, Purpose};
-use ccrl_core::rollout::{
-    ActorGradient, ConstraintCost, CriticStates, GradientRequest, Rollout, RolloutSettings, Storage,
-};
+use ccrl_core::rollout::{RolloutSettings, Storage};
 use ccrl_core::scalar::Precision;
 use ccrl_core::schedule::Schedule;
 use ccrl_core::System;
@@ -122,7 +122,7 @@ impl CcacConfig {
         if !(self.delta > 0.0 && self.delta < 1.0) {
             return Err(Error::config(format!("{field}.delta"), format!("must lie in (0, 1), got {}", self.delta)));
         }
-        self.rollout_settings().validate().map_err(|e| match e {
+        self.rollout_settings().validate().and_then(|_| self.objective_settings().validate()).map_err(|e| match e {
             ccrl_core::Error::Invalid { what, message } => Error::config(format!("{field}.{what}"), message),
             other => other.into(),
         })?;
@@ -139,18 +139,19 @@ impl CcacConfig {
         self.stop.validate(&format!("{field}.stop"))
     }
 
-    /// The rollout part of the settings.
+    /// The rollout's sizes.
     pub fn rollout_settings(&self) -> RolloutSettings {
         RolloutSettings {
             trajectories: self.trajectories,
             horizon: self.horizon,
             chunk_size: self.chunk_size,
-            gamma: self.gamma,
-            eta: self.eta,
             precision: self.precision,
-            critic_states: self.critic_states,
-            cost: self.cost,
         }
+    }
+
+    /// The constants of CCAC's objective on the rollout.
+    pub fn objective_settings(&self) -> ObjectiveSettings {
+        ObjectiveSettings { gamma: self.gamma, eta: self.eta, critic_states: self.critic_states, cost: self.cost }
     }
 }
 
@@ -178,7 +179,7 @@ pub struct CcacState {
 pub struct Ccac<'a, S: System> {
     config: CcacConfig,
     seed: u64,
-    rollout: Rollout<'a, S>,
+    rollout: CcacRollout<'a, S>,
     actor: Actor,
     critic: Critic,
     actor_opt: Adam,
@@ -219,7 +220,7 @@ impl<'a, S: System> Ccac<'a, S> {
         critic: Critic,
     ) -> Result<Self> {
         config.validate("algorithm")?;
-        let mut rollout = Rollout::new(system, initial, config.rollout_settings())?;
+        let mut rollout = CcacRollout::new(system, initial, config.rollout_settings(), config.objective_settings())?;
         rollout.set_storage(config.storage);
         rollout.check_memory(&actor, &critic)?;
         let (pa, pc) = (actor.net.num_params(), critic.net.num_params());

@@ -29,11 +29,12 @@
 //! be set. An experiment file needs only `CcacPi((delta: 0.1))`.
 
 use crate::ccac::CcacConfig;
+use crate::ccac_objective::{ConstraintCost, CriticStates};
 use crate::executor::StopRule;
 use crate::lagrangian::PiLagrangian;
 use crate::network::{InputScaling, NetworkConfig};
 use crate::penalty::{PenaltyRule, Weighting};
-use ccrl_core::rollout::{ConstraintCost, CriticStates, Storage};
+use ccrl_core::rollout::Storage;
 use ccrl_core::scalar::Precision;
 use ccrl_core::schedule::Schedule;
 use serde::{Deserialize, Serialize};

@@ -4,7 +4,10 @@
 //! [`executor::Executor`] owns the loop, the stopping rule and the
 //! [`observer::Observer`]s that log, draw progress or keep checkpoints.
 //!
-//! - [`ccac`]: the chance-constrained actor-critic of the CCAC paper.
+//! - [`ccac`]: the chance-constrained actor-critic of the CCAC paper;
+//!   [`ccac_objective`] is what it makes of a rollout (the smoothed cost
+//!   and the critic's targets) and [`ccac_rollout`] the rollout engine
+//!   with that objective.
 //! - [`ccac_pi`]: CCAC-PI, the preset that changes four of its settings.
 //! - [`penalty`]: its adaptive penalty weight, the fixed weight of the FWP
 //!   baseline, and the three weightings;
@@ -27,7 +30,9 @@
 //!   linearised noise propagation and the local reward model they share.
 
 pub mod ccac;
+pub mod ccac_objective;
 pub mod ccac_pi;
+pub mod ccac_rollout;
 pub mod controller_stats;
 pub mod error;
 pub mod executor;

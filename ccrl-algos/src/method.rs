@@ -10,6 +10,7 @@
 //! through [`MethodInfo`], and runs the generic pipeline through
 //! [`Method`], compiled for the plant's type.
 
+use crate::ccac_objective::ConstraintCost;
 use crate::controller_stats::ControllerStats;
 use crate::executor::StopRule;
 use crate::network::NetworkConfig;
@@ -18,7 +19,6 @@ use crate::Result;
 use ccrl_core::bounds::ActionBounds;
 use ccrl_core::initial::InitialDistribution;
 use ccrl_core::policy::{Actor, Policy};
-use ccrl_core::rollout::ConstraintCost;
 use ccrl_core::Plant;
 use serde::de::DeserializeOwned;
 use serde::Serialize;

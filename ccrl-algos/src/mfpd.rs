@@ -29,7 +29,9 @@ use ccrl_core::initial::InitialDistribution;
 use ccrl_core::mlp::{Mlp, MlpScratch, MlpTape};
 use ccrl_core::noise::standard_normal;
 use ccrl_core::policy::Actor;
-use ccrl_core::rng::{stream, Purpose};
+use ccrl_core::rng::{stream, Purpose, StreamRng};
+use ccrl_core::rollout::{simulate, RolloutSettings, StepPolicy, Trajectories};
+use ccrl_core::scalar::Precision;
 use ccrl_core::schedule::Schedule;
 use ccrl_core::simulator::Simulator;
 use faer::MatRef;
@@ -153,15 +155,12 @@ pub struct MfpdEstimate {
     pub reward_value_loss: f64,
 }
 
+/// One chunk's trajectories, exploration draws, baselines' tapes and share
+/// of the estimates, reused across iterations.
 struct Chunk {
-    rows: usize,
-    states: Vec<f64>,
-    raw: Vec<f64>,
-    mean: Vec<f64>,
-    rewards: Vec<f64>,
-    costs: Vec<f64>,
-    safe: Vec<bool>,
-    actor_tapes: Vec<MlpTape>,
+    cap: usize,
+    paths: Trajectories,
+    explore: Exploration,
     rv_tapes: Vec<MlpTape>,
     cv_inputs: Vec<f64>,
     cv_tapes: Vec<MlpTape>,
@@ -174,7 +173,168 @@ struct Chunk {
     actor_grad: Vec<f64>,
     rv_grad: Vec<f64>,
     cv_grad: Vec<f64>,
+    /// Sums of the returns, the costs, the reward baseline's squared
+    /// errors and the safe trajectories.
     sums: [f64; 4],
+}
+
+/// The Gaussian policy's mean outputs and draws `u = mu + sigma z` (raw,
+/// before the squash), per step column-major `cap x m` blocks, and the mean
+/// network's tapes.
+struct Exploration {
+    cap: usize,
+    raw: Vec<f64>,
+    mean: Vec<f64>,
+    tapes: Vec<MlpTape>,
+}
+
+/// The stochastic policy, as the shared forward pass steps it.
+struct Exploring<'c> {
+    actor: &'c Actor,
+    sigma: f64,
+    draws: &'c mut Exploration,
+}
+
+impl StepPolicy for Exploring<'_> {
+    fn act(&mut self, t: usize, states: &[f64], rows: usize, actions: &mut [f64], rng: &mut StreamRng) {
+        // MF-PD has no terminal value: `s_N` is only its baselines'.
+        if t == self.draws.tapes.len() {
+            return;
+        }
+        let (n, m) = (self.actor.net.input_dim(), self.actor.net.output_dim());
+        let x = MatRef::from_column_major_slice(states, rows, n);
+        self.actor.net.forward(x, &mut self.draws.tapes[t]);
+        let mo = t * self.draws.cap * m;
+        let (mean, raw) = (&mut self.draws.mean[mo..mo + rows * m], &mut self.draws.raw[mo..mo + rows * m]);
+        mean.copy_from_slice(self.draws.tapes[t].output());
+        for (r, mu) in raw.iter_mut().zip(mean.iter()) {
+            *r = mu + self.sigma * standard_normal(rng);
+        }
+        let squash = self.actor.squash();
+        for (v, (a, r)) in actions.iter_mut().zip(raw.iter()).enumerate() {
+            *a = squash.apply(v / rows, *r);
+        }
+    }
+}
+
+/// What every chunk's estimate reads.
+struct Estimating<'e> {
+    state: &'e MfpdState,
+    gamma: f64,
+    sigma: f64,
+    trajectories: usize,
+}
+
+/// Boole's bound counts a step as failed unless `h < 0` (NaN fails).
+fn violation(h: f64) -> f64 {
+    if h < 0.0 {
+        0.0
+    } else {
+        1.0
+    }
+}
+
+impl Chunk {
+    fn new(st: &MfpdState, (n, m, q): (usize, usize, usize), horizon: usize, cap: usize) -> Self {
+        let explore = Exploration {
+            cap,
+            raw: vec![0.0; horizon * cap * m],
+            mean: vec![0.0; horizon * cap * m],
+            tapes: (0..horizon).map(|_| st.actor.net.new_tape(cap)).collect(),
+        };
+        Chunk {
+            cap,
+            paths: Trajectories::new(n, m, q, horizon, cap),
+            explore,
+            rv_tapes: (0..=horizon).map(|_| st.reward_value.new_tape(cap)).collect(),
+            cv_inputs: vec![0.0; horizon * cap * (n + 1)],
+            cv_tapes: (0..horizon).map(|_| st.cost_value.new_tape(cap)).collect(),
+            scratch_actor: st.actor.net.new_scratch(cap),
+            scratch_rv: st.reward_value.new_scratch(cap),
+            scratch_cv: st.cost_value.new_scratch(cap),
+            cot: vec![0.0; cap * m],
+            rv_cot: vec![0.0; cap],
+            cv_cot: vec![0.0; cap],
+            actor_grad: vec![0.0; st.actor.net.num_params()],
+            rv_grad: vec![0.0; st.reward_value.num_params()],
+            cv_grad: vec![0.0; st.cost_value.num_params()],
+            sums: [0.0; 4],
+        }
+    }
+
+    /// Both baselines at every visited state.
+    fn baselines(&mut self, st: &MfpdState) {
+        let ((n, _, _), rows, big_n) = (self.paths.dims(), self.paths.rows(), self.paths.horizon());
+        for t in 0..=big_n {
+            let x = MatRef::from_column_major_slice(self.paths.states(t), rows, n);
+            st.reward_value.forward(x, &mut self.rv_tapes[t]);
+            if t < big_n {
+                let co = t * self.cap * (n + 1);
+                let block = &mut self.cv_inputs[co..co + rows * (n + 1)];
+                block[..rows * n].copy_from_slice(self.paths.states(t));
+                block[rows * n..].fill(t as f64 / big_n as f64);
+                let xc = MatRef::from_column_major_slice(&self.cv_inputs[co..co + rows * (n + 1)], rows, n + 1);
+                st.cost_value.forward(xc, &mut self.cv_tapes[t]);
+            }
+        }
+    }
+
+    /// Returns-to-go backwards in time, and the score-function and baseline
+    /// gradients step by step.
+    fn gradients(&mut self, e: &Estimating<'_>) {
+        let (rows, big_n) = (self.paths.rows(), self.paths.horizon());
+        self.actor_grad.fill(0.0);
+        self.rv_grad.fill(0.0);
+        self.cv_grad.fill(0.0);
+        let mut y_r: Vec<f64> = self.rv_tapes[big_n].output().to_vec();
+        let mut y_c = vec![0.0; rows];
+        let (mut rv_loss, mut cost_sum) = (0.0, 0.0);
+        for t in (0..big_n).rev() {
+            self.cotangents(e, t, (&mut y_r, &mut y_c), &mut rv_loss);
+            self.backward(e.state, t);
+        }
+        cost_sum += y_c.iter().sum::<f64>();
+        let safe = self.paths.safe().iter().filter(|s| **s).count() as f64;
+        self.sums = [y_r.iter().sum(), cost_sum, rv_loss, safe];
+    }
+
+    /// Step `t`'s returns-to-go (updated in place) and the actor's and the
+    /// baselines' output cotangents; the reward baseline's squared errors
+    /// are added to `rv_loss`, one running sum over steps and trajectories.
+    fn cotangents(&mut self, e: &Estimating<'_>, t: usize, (y_r, y_c): (&mut [f64], &mut [f64]), rv_loss: &mut f64) {
+        let ((_, m, _), rows, big_n) = (self.paths.dims(), self.paths.rows(), self.paths.horizon());
+        let (inv_m, inv_mn) = (1.0 / e.trajectories as f64, 1.0 / (e.trajectories * big_n) as f64);
+        let (discount, lambda, sigma) = (e.gamma.powi(t as i32), e.state.multiplier, e.sigma);
+        let mo = t * self.cap * m;
+        for i in 0..rows {
+            y_r[i] = self.paths.reward(t, i) + e.gamma * y_r[i];
+            y_c[i] += violation(self.paths.constraint(t, i));
+            let (vr, vc) = (self.rv_tapes[t].output()[i], self.cv_tapes[t].output()[i]);
+            let advantage = discount * (y_r[i] - vr) - lambda * (y_c[i] - vc);
+            for k in 0..m {
+                let v = i + k * rows;
+                let noise = self.explore.raw[mo + v] - self.explore.mean[mo + v];
+                self.cot[v] = noise / (sigma * sigma) * advantage * inv_m;
+            }
+            self.rv_cot[i] = (vr - y_r[i]) * inv_mn;
+            self.cv_cot[i] = (vc - y_c[i]) * inv_mn;
+            *rv_loss += (vr - y_r[i]).powi(2);
+        }
+    }
+
+    /// The three networks' reverse passes at step `t`.
+    fn backward(&mut self, st: &MfpdState, t: usize) {
+        let ((n, m, _), rows) = (self.paths.dims(), self.paths.rows());
+        let x = MatRef::from_column_major_slice(self.paths.states(t), rows, n);
+        let (cot, grad) = (&self.cot[..rows * m], Some(&mut self.actor_grad[..]));
+        st.actor.net.backward(x, &self.explore.tapes[t], cot, grad, None, &mut self.scratch_actor);
+        let (cot, grad) = (&self.rv_cot[..rows], Some(&mut self.rv_grad[..]));
+        st.reward_value.backward(x, &self.rv_tapes[t], cot, grad, None, &mut self.scratch_rv);
+        let co = t * self.cap * (n + 1);
+        let xc = MatRef::from_column_major_slice(&self.cv_inputs[co..co + rows * (n + 1)], rows, n + 1);
+        let (cot, grad) = (&self.cv_cot[..rows], Some(&mut self.cv_grad[..]));
+        st.cost_value.backward(xc, &self.cv_tapes[t], cot, grad, None, &mut self.scratch_cv);
+    }
 }
 
 /// The MF-PD trainer on simulator `P`.
@@ -253,152 +413,32 @@ impl<'a, P: Simulator> Mfpd<'a, P> {
     /// gradients it gives, without updating anything.
     pub fn estimate(&mut self, iteration: u64) -> Result<MfpdEstimate> {
         let cfg = &self.config;
-        let (n, m, q) = (self.plant.state_dim(), self.plant.action_dim(), self.plant.noise_dim());
-        let (cap, big_n) = (cfg.chunk_size, cfg.horizon);
-        let count = cfg.trajectories.div_ceil(cap);
-        let st = &self.state;
-        if self.chunks.len() != count {
-            self.chunks = (0..count)
-                .map(|_| Chunk {
-                    rows: 0,
-                    states: vec![0.0; (big_n + 1) * cap * n],
-                    raw: vec![0.0; big_n * cap * m],
-                    mean: vec![0.0; big_n * cap * m],
-                    rewards: vec![0.0; big_n * cap],
-                    costs: vec![0.0; big_n * cap],
-                    safe: vec![true; cap],
-                    actor_tapes: (0..big_n).map(|_| st.actor.net.new_tape(cap)).collect(),
-                    rv_tapes: (0..=big_n).map(|_| st.reward_value.new_tape(cap)).collect(),
-                    cv_inputs: vec![0.0; big_n * cap * (n + 1)],
-                    cv_tapes: (0..big_n).map(|_| st.cost_value.new_tape(cap)).collect(),
-                    scratch_actor: st.actor.net.new_scratch(cap),
-                    scratch_rv: st.reward_value.new_scratch(cap),
-                    scratch_cv: st.cost_value.new_scratch(cap),
-                    cot: vec![0.0; cap * m],
-                    rv_cot: vec![0.0; cap],
-                    cv_cot: vec![0.0; cap],
-                    actor_grad: vec![0.0; st.actor.net.num_params()],
-                    rv_grad: vec![0.0; st.reward_value.num_params()],
-                    cv_grad: vec![0.0; st.cost_value.num_params()],
-                    sums: [0.0; 4],
-                })
-                .collect();
+        let dims = (self.plant.state_dim(), self.plant.action_dim(), self.plant.noise_dim());
+        let layout = RolloutSettings {
+            trajectories: cfg.trajectories,
+            horizon: cfg.horizon,
+            chunk_size: cfg.chunk_size,
+            precision: Precision::F64,
+        };
+        if self.chunks.len() != layout.chunks() {
+            let st = &self.state;
+            self.chunks = (0..layout.chunks()).map(|_| Chunk::new(st, dims, cfg.horizon, cfg.chunk_size)).collect();
         }
         let sigma = cfg.exploration_std.at(iteration);
-        let (plant, initial, seed, total) = (self.plant, self.initial, self.seed, cfg.trajectories);
+        let e = Estimating { state: &self.state, gamma: cfg.gamma, sigma, trajectories: cfg.trajectories };
+        let (plant, initial, seed) = (self.plant, self.initial, self.seed);
         self.chunks.par_iter_mut().enumerate().for_each(|(c, ch)| {
-            let rows = cap.min(total - c * cap);
-            ch.rows = rows;
             let mut rng = stream(seed, Purpose::Train, iteration, c as u64);
-            let (mut s, mut a, mut next, mut xi) = (vec![0.0; n], vec![0.0; m], vec![0.0; n], vec![0.0; q]);
-            for i in 0..rows {
-                initial.sample(&mut rng, &mut s);
-                for (j, v) in s.iter().enumerate() {
-                    ch.states[i + j * rows] = *v;
-                }
-            }
-            ch.safe[..rows].fill(true);
-            let squash = st.actor.squash();
-            for t in 0..big_n {
-                let so = t * cap * n;
-                let x = MatRef::from_column_major_slice(&ch.states[so..so + rows * n], rows, n);
-                st.actor.net.forward(x, &mut ch.actor_tapes[t]);
-                let mo = t * cap * m;
-                ch.mean[mo..mo + rows * m].copy_from_slice(ch.actor_tapes[t].output());
-                for v in 0..rows * m {
-                    ch.raw[mo + v] = ch.mean[mo + v] + sigma * standard_normal(&mut rng);
-                }
-                for i in 0..rows {
-                    for (j, v) in s.iter_mut().enumerate() {
-                        *v = ch.states[so + i + j * rows];
-                    }
-                    for (k, ak) in a.iter_mut().enumerate() {
-                        *ak = squash.apply(k, ch.raw[mo + i + k * rows]);
-                    }
-                    plant.draw_noise(&mut rng, &mut xi);
-                    plant.simulate(&s, &a, &xi, &mut next);
-                    ch.rewards[t * cap + i] = plant.reward_of(&s, &a);
-                    let h = plant.constraint_of(&next);
-                    let unsafe_now = h >= 0.0 || h.is_nan();
-                    ch.costs[t * cap + i] = if unsafe_now { 1.0 } else { 0.0 };
-                    ch.safe[i] &= !unsafe_now;
-                    for (j, v) in next.iter().enumerate() {
-                        ch.states[so + cap * n + i + j * rows] = *v;
-                    }
-                }
-            }
-            // Baselines at every visited state.
-            for t in 0..=big_n {
-                let so = t * cap * n;
-                let x = MatRef::from_column_major_slice(&ch.states[so..so + rows * n], rows, n);
-                st.reward_value.forward(x, &mut ch.rv_tapes[t]);
-                if t < big_n {
-                    let co = t * cap * (n + 1);
-                    let block = &mut ch.cv_inputs[co..co + rows * (n + 1)];
-                    block[..rows * n].copy_from_slice(&ch.states[so..so + rows * n]);
-                    block[rows * n..].fill(t as f64 / big_n as f64);
-                    let xc = MatRef::from_column_major_slice(&ch.cv_inputs[co..co + rows * (n + 1)], rows, n + 1);
-                    st.cost_value.forward(xc, &mut ch.cv_tapes[t]);
-                }
-            }
-            // Returns-to-go backwards in time, and the gradients step by step.
-            ch.actor_grad.fill(0.0);
-            ch.rv_grad.fill(0.0);
-            ch.cv_grad.fill(0.0);
-            let mut y_r: Vec<f64> = ch.rv_tapes[big_n].output().to_vec();
-            let mut y_c = vec![0.0; rows];
-            let (inv_m, inv_mn) = (1.0 / total as f64, 1.0 / (total * big_n) as f64);
-            let (mut rv_loss, mut cost_sum) = (0.0, 0.0);
-            let lambda = st.multiplier;
-            for t in (0..big_n).rev() {
-                let discount = cfg.gamma.powi(t as i32);
-                let mo = t * cap * m;
-                let so = t * cap * n;
-                for i in 0..rows {
-                    y_r[i] = ch.rewards[t * cap + i] + cfg.gamma * y_r[i];
-                    y_c[i] += ch.costs[t * cap + i];
-                    let (vr, vc) = (ch.rv_tapes[t].output()[i], ch.cv_tapes[t].output()[i]);
-                    let advantage = discount * (y_r[i] - vr) - lambda * (y_c[i] - vc);
-                    for k in 0..m {
-                        let v = i + k * rows;
-                        ch.cot[v] = (ch.raw[mo + v] - ch.mean[mo + v]) / (sigma * sigma) * advantage * inv_m;
-                    }
-                    ch.rv_cot[i] = (vr - y_r[i]) * inv_mn;
-                    ch.cv_cot[i] = (vc - y_c[i]) * inv_mn;
-                    rv_loss += (vr - y_r[i]).powi(2);
-                }
-                let x = MatRef::from_column_major_slice(&ch.states[so..so + rows * n], rows, n);
-                st.actor.net.backward(
-                    x,
-                    &ch.actor_tapes[t],
-                    &ch.cot[..rows * m],
-                    Some(&mut ch.actor_grad),
-                    None,
-                    &mut ch.scratch_actor,
-                );
-                st.reward_value.backward(
-                    x,
-                    &ch.rv_tapes[t],
-                    &ch.rv_cot[..rows],
-                    Some(&mut ch.rv_grad),
-                    None,
-                    &mut ch.scratch_rv,
-                );
-                let co = t * cap * (n + 1);
-                let xc = MatRef::from_column_major_slice(&ch.cv_inputs[co..co + rows * (n + 1)], rows, n + 1);
-                st.cost_value.backward(
-                    xc,
-                    &ch.cv_tapes[t],
-                    &ch.cv_cot[..rows],
-                    Some(&mut ch.cv_grad),
-                    None,
-                    &mut ch.scratch_cv,
-                );
-            }
-            cost_sum += y_c.iter().sum::<f64>();
-            let safe = ch.safe[..rows].iter().filter(|s| **s).count() as f64;
-            ch.sums = [y_r.iter().sum(), cost_sum, rv_loss, safe];
+            let mut policy = Exploring { actor: &e.state.actor, sigma, draws: &mut ch.explore };
+            simulate(plant, initial, &mut rng, layout.rows(c), &mut policy, &mut ch.paths);
+            ch.baselines(e.state);
+            ch.gradients(&e);
         });
+        Ok(self.sum_chunks())
+    }
+
+    /// The chunks' estimates summed in chunk order, then averaged.
+    fn sum_chunks(&self) -> MfpdEstimate {
         let mut est = MfpdEstimate {
             safe_probability: 0.0,
             reward_objective: 0.0,
@@ -423,12 +463,12 @@ impl<'a, P: Simulator> Mfpd<'a, P> {
                 }
             }
         }
-        let total = cfg.trajectories as f64;
+        let total = self.config.trajectories as f64;
         est.reward_objective /= total;
         est.constraint_objective /= total;
         est.safe_probability /= total;
-        est.reward_value_loss /= total * big_n as f64;
-        Ok(est)
+        est.reward_value_loss /= total * self.config.horizon as f64;
+        est
     }
 }
 

@@ -6,13 +6,15 @@
 use crate::config::ExperimentConfig;
 use crate::run::InputError;
 use anyhow::Result;
+use ccrl_algos::ccac_objective::{CriticStates, ObjectiveSettings};
+use ccrl_algos::ccac_rollout::CcacRollout;
 use ccrl_algos::method::CheckSetup;
 use ccrl_algos::network::NetworkConfig;
 use ccrl_core::activation::Activation;
-use ccrl_core::check::{check_jacobians, check_rollout_gradients, sample_points, CheckItem};
+use ccrl_core::check::{check_jacobians, sample_points, CheckItem};
 use ccrl_core::policy::{Actor, Critic};
 use ccrl_core::rng::{stream, Purpose};
-use ccrl_core::rollout::{CriticStates, RolloutSettings};
+use ccrl_core::rollout::RolloutSettings;
 use ccrl_core::scalar::Precision;
 use ccrl_core::Plant;
 use std::path::Path;
@@ -82,24 +84,14 @@ pub(crate) fn check_on<S: Plant>(
         check_jacobians(system, &points).into_iter().map(|i| (i, JACOBIAN_TOLERANCE)).collect();
     // A small rollout of the experiment's horizon, in f64, keeps the check
     // fast and free of single-precision rounding.
-    let mut settings = RolloutSettings {
-        trajectories: 64.min(trajectories),
-        horizon,
-        chunk_size: 32,
-        gamma,
-        eta,
-        precision: Precision::F64,
-        critic_states: CriticStates::Initial,
-        cost,
-    };
+    let sizes =
+        RolloutSettings { trajectories: 64.min(trajectories), horizon, chunk_size: 32, precision: Precision::F64 };
+    let mut settings = ObjectiveSettings { gamma, eta, critic_states: CriticStates::Initial, cost };
     let mut notes = Vec::new();
     let rollout = loop {
-        let rollout = check_rollout_gradients(
-            system,
-            &config.initial,
+        let rollout = CcacRollout::new(system, &config.initial, sizes.clone(), settings.clone())?.check_gradients(
             &actor,
             &critic,
-            settings.clone(),
             directions,
             config.seed,
         )?;

@@ -1,6 +1,6 @@
 //! Derivative checks a user runs after writing a plant: every num-dual
-//! Jacobian and the whole-rollout gradient against central finite
-//! differences.
+//! Jacobian, and any gradient with respect to the actor's parameters (a
+//! method's whole-rollout gradient), against central finite differences.
 //!
 //! A `max`, `abs`, clamp or `if` on a state inside `step`, `reward` or
 //! `constraint` makes the dual-number derivative differ from the function's
@@ -10,9 +10,8 @@
 
 use crate::initial::InitialDistribution;
 use crate::jacobian::JacobianWorkspace;
-use crate::policy::{Actor, Critic};
+use crate::policy::Actor;
 use crate::rng::{stream, Purpose};
-use crate::rollout::{ActorGradient, GradientRequest, Rollout, RolloutSettings};
 use crate::{Result, System};
 use rand::RngExt;
 
@@ -160,30 +159,21 @@ pub fn check_jacobians<S: System>(system: &S, points: &[Point]) -> Vec<CheckItem
     items
 }
 
-/// Compares the adjoint gradients of `J_r` and `J_c` with (Richardson
-/// extrapolated) central differences of the fixed-noise objectives along
-/// `directions` random directions. Where a ReLU kink falls inside the step, the better of the
-/// two one-sided differences is used (the adjoint is the slope of the piece
-/// the parameters lie on).
-pub fn check_rollout_gradients<S: System>(
-    system: &S,
-    initial: &InitialDistribution,
+/// Compares exact gradients with (Richardson extrapolated) central
+/// differences of the objectives along `directions` random directions of
+/// the actor's parameters: `gradients[k]` is named `gradients[k].0` and is
+/// the gradient of the `k`-th value `objectives` returns. Where a ReLU kink
+/// falls inside the step, the better of the two one-sided differences is
+/// used (an adjoint gradient is the slope of the piece the parameters lie
+/// on).
+pub fn check_directional_derivatives(
     actor: &Actor,
-    critic: &Critic,
-    settings: RolloutSettings,
+    gradients: &[(&str, &[f64])],
+    mut objectives: impl FnMut(&Actor) -> Result<Vec<f64>>,
     directions: usize,
     seed: u64,
 ) -> Result<Vec<CheckItem>> {
-    let mut rollout = Rollout::new(system, initial, settings)?;
-    let out = rollout.run(actor, critic, seed, 0, GradientRequest::Separate)?;
-    let ActorGradient::Separate { reward, constraint } = out.actor_gradient else {
-        unreachable!("separate gradients were requested")
-    };
-    let mut objectives = |a: &Actor| -> Result<(f64, f64)> {
-        let o = rollout.run(a, critic, seed, 0, GradientRequest::None)?;
-        Ok((o.reward_objective, o.constraint_objective))
-    };
-    let mut items = vec![item("grad J_r (rollout)"), item("grad J_c (rollout)")];
+    let mut items: Vec<CheckItem> = gradients.iter().map(|(name, _)| item(name)).collect();
     let mut rng = stream(seed, Purpose::Other, 1, 0);
     let h = 1e-6;
     for d in 0..directions {
@@ -195,17 +185,15 @@ pub fn check_rollout_gradients<S: System>(
             }
             objectives(&a)
         };
-        let ((r0, c0), (rp, cp), (rm, cm)) = (shifted(0.0)?, shifted(h)?, shifted(-h)?);
-        let ((rp2, cp2), (rm2, cm2)) = (shifted(h / 2.0)?, shifted(-h / 2.0)?);
-        for (k, (grad, plus, zero, minus, half_plus, half_minus)) in
-            [(&reward, rp, r0, rm, rp2, rm2), (&constraint, cp, c0, cm, cp2, cm2)].into_iter().enumerate()
-        {
+        let (zero, plus, minus) = (shifted(0.0)?, shifted(h)?, shifted(-h)?);
+        let (half_plus, half_minus) = (shifted(h / 2.0)?, shifted(-h / 2.0)?);
+        for (k, (_, grad)) in gradients.iter().enumerate() {
             let exact: f64 = grad.iter().zip(&dir).map(|(g, v)| g * v).sum();
             // Richardson extrapolation of two central differences cancels
             // their h^2 error, which unstable plants amplify over N steps.
-            let (wide, narrow) = ((plus - minus) / (2.0 * h), (half_plus - half_minus) / h);
+            let (wide, narrow) = ((plus[k] - minus[k]) / (2.0 * h), (half_plus[k] - half_minus[k]) / h);
             let central = error((4.0 * narrow - wide) / 3.0, exact);
-            let one_sided = error((plus - zero) / h, exact).min(error((zero - minus) / h, exact));
+            let one_sided = error((plus[k] - zero[k]) / h, exact).min(error((zero[k] - minus[k]) / h, exact));
             // One-sided differences carry an O(h) error, so they stand in
             // only when the central one is clearly spoiled by a kink.
             let e = if central > 1e-4 && one_sided < 1e-4 { one_sided } else { central };

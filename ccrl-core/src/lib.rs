@@ -6,9 +6,9 @@
 //! simulation and on dual numbers for exact Jacobians ([`jacobian`]).
 //! Policies and critics are batched multi-layer perceptrons ([`mlp`]) whose
 //! forward and reverse passes are dense matrix products. The [`rollout`]
-//! engine simulates many trajectories in parallel and back-propagates the
-//! discounted return and the smoothed constraint cost through the dynamics
-//! with an adjoint recursion.
+//! engine simulates many trajectories in parallel and back-propagates a
+//! method's objective, given as per-step and terminal cotangents, through
+//! the dynamics with an adjoint recursion.
 //!
 //! This crate does no I/O: configuration files, logging and plotting live in
 //! the crates that use it.

@@ -1,12 +1,14 @@
 //! One CCAC-sized rollout with gradients (M = 8192, N = 80, 2x64 ReLU actor
 //! and critic, car-following) and single-state actor inference.
 
+use ccrl_algos::ccac_objective::ObjectiveSettings;
+use ccrl_algos::ccac_rollout::{CcacRollout, GradientRequest};
 use ccrl_core::activation::Activation;
 use ccrl_core::initial::InitialDistribution;
 use ccrl_core::mlp::Mlp;
 use ccrl_core::policy::{Actor, Critic};
 use ccrl_core::rng::{stream, Purpose};
-use ccrl_core::rollout::{GradientRequest, Rollout, RolloutSettings};
+use ccrl_core::rollout::RolloutSettings;
 use ccrl_core::scalar::Precision;
 use ccrl_core::System;
 use ccrl_systems::CarFollowing;
@@ -29,17 +31,10 @@ fn rollout(c: &mut Criterion) {
     let mut group = c.benchmark_group("rollout_m8192_n80");
     group.sample_size(10);
     for (tag, precision) in [("f64", Precision::F64), ("f32", Precision::F32)] {
-        let settings = RolloutSettings {
-            trajectories: 8192,
-            horizon: 80,
-            chunk_size: chunk,
-            gamma: 0.98,
-            eta: 10.0,
-            precision,
-            critic_states: Default::default(),
-            cost: Default::default(),
-        };
-        let mut engine = Rollout::new(&sys, &init, settings).unwrap();
+        let sizes = RolloutSettings { trajectories: 8192, horizon: 80, chunk_size: chunk, precision };
+        let constants =
+            ObjectiveSettings { gamma: 0.98, eta: 10.0, critic_states: Default::default(), cost: Default::default() };
+        let mut engine = CcacRollout::new(&sys, &init, sizes, constants).unwrap();
         for threads in [1usize, 2] {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
             let combined = GradientRequest::Combined { reward: 1.0, constraint: -0.5 };

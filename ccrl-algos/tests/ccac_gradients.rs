@@ -2,6 +2,8 @@
 //! differences, on a nonlinear plant defined here, and thread-count
 //! determinism.
 
+use ccrl_algos::ccac_objective::{ConstraintCost, CriticStates, ObjectiveSettings};
+use ccrl_algos::ccac_rollout::{ActorGradient, CcacRollout, GradientRequest};
 use ccrl_core::activation::Activation;
 use ccrl_core::bounds::ActionBounds;
 use ccrl_core::initial::InitialDistribution;
@@ -10,9 +12,7 @@ use ccrl_core::mlp::Mlp;
 use ccrl_core::noise::standard_normal;
 use ccrl_core::policy::{Actor, Critic};
 use ccrl_core::rng::{stream, Purpose};
-use ccrl_core::rollout::{
-    ActorGradient, ConstraintCost, CriticStates, GradientRequest, Rollout, RolloutSettings, Storage,
-};
+use ccrl_core::rollout::{RolloutSettings, Storage};
 use ccrl_core::scalar::Precision;
 use ccrl_core::{Real, System};
 use proptest::prelude::*;
@@ -63,21 +63,21 @@ fn setup(seed: u64, activation: Activation) -> (Wobbly, InitialDistribution, Act
     (sys, init, actor, critic)
 }
 
-fn settings() -> RolloutSettings {
-    settings_for(ConstraintCost::EveryStep)
+/// The rollout every test runs: 13 trajectories of 15 steps in chunks of 4.
+fn engine<'a>(
+    sys: &'a Wobbly,
+    init: &'a InitialDistribution,
+    precision: Precision,
+    critic_states: CriticStates,
+    cost: ConstraintCost,
+) -> CcacRollout<'a, Wobbly> {
+    let sizes = RolloutSettings { trajectories: 13, horizon: 15, chunk_size: 4, precision };
+    CcacRollout::new(sys, init, sizes, ObjectiveSettings { gamma: 0.95, eta: 3.0, critic_states, cost }).unwrap()
 }
 
-fn settings_for(cost: ConstraintCost) -> RolloutSettings {
-    RolloutSettings {
-        trajectories: 13,
-        horizon: 15,
-        chunk_size: 4,
-        gamma: 0.95,
-        eta: 3.0,
-        precision: Precision::F64,
-        critic_states: Default::default(),
-        cost,
-    }
+/// The rollout in f64 with the critic fitted at the initial states.
+fn engine_for<'a>(sys: &'a Wobbly, init: &'a InitialDistribution, cost: ConstraintCost) -> CcacRollout<'a, Wobbly> {
+    engine(sys, init, Precision::F64, CriticStates::Initial, cost)
 }
 
 fn objectives(
@@ -87,7 +87,7 @@ fn objectives(
     critic: &Critic,
     cost: ConstraintCost,
 ) -> (f64, f64) {
-    let mut r = Rollout::new(sys, init, settings_for(cost)).unwrap();
+    let mut r = engine_for(sys, init, cost);
     let out = r.run(actor, critic, 11, 4, GradientRequest::None).unwrap();
     (out.reward_objective, out.constraint_objective)
 }
@@ -119,7 +119,7 @@ fn check_networks(
 ) {
     // The worst step is a max over steps: a kink where two steps tie.
     let kinks = activation == Activation::Relu || cost == ConstraintCost::WorstStep;
-    let mut rollout = Rollout::new(&sys, &init, settings_for(cost)).unwrap();
+    let mut rollout = engine_for(&sys, &init, cost);
     let out = rollout.run(&actor, &critic, 11, 4, GradientRequest::Separate).unwrap();
     let ActorGradient::Separate { reward, constraint } = out.actor_gradient else {
         panic!("asked for separate gradients")
@@ -201,8 +201,7 @@ fn one_and_two_threads_give_identical_results() {
     let run = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         pool.install(|| {
-            Rollout::new(&sys, &init, settings())
-                .unwrap()
+            engine_for(&sys, &init, ConstraintCost::EveryStep)
                 .run(&actor, &critic, 5, 2, GradientRequest::Separate)
                 .unwrap()
         })
@@ -226,8 +225,8 @@ fn relu_kink_inside_the_step_is_tolerated() {
 fn single_precision_networks_agree_with_double() {
     let (sys, init, actor, critic) = setup(9, Activation::Relu);
     let run = |precision| {
-        let settings = RolloutSettings { precision, ..settings() };
-        Rollout::new(&sys, &init, settings).unwrap().run(&actor, &critic, 5, 2, GradientRequest::Separate).unwrap()
+        let mut r = engine(&sys, &init, precision, CriticStates::Initial, ConstraintCost::EveryStep);
+        r.run(&actor, &critic, 5, 2, GradientRequest::Separate).unwrap()
     };
     let (d, s) = (run(Precision::F64), run(Precision::F32));
     assert!((d.reward_objective - s.reward_objective).abs() < 1e-5 * (1.0 + d.reward_objective.abs()));
@@ -253,11 +252,10 @@ fn single_precision_networks_agree_with_double() {
 fn recomputed_forward_passes_give_the_stored_results() {
     let (sys, init, actor, critic) = setup(4, Activation::Tanh);
     for precision in [Precision::F64, Precision::F32] {
-        let settings = RolloutSettings { precision, critic_states: CriticStates::Every(4), ..settings() };
         let run = |storage: Storage, threads: usize| {
             let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
             pool.install(|| {
-                let mut r = Rollout::new(&sys, &init, settings.clone()).unwrap();
+                let mut r = engine(&sys, &init, precision, CriticStates::Every(4), ConstraintCost::EveryStep);
                 r.set_storage(storage);
                 (0..3).map(|k| r.run(&actor, &critic, 5, k, GradientRequest::Separate).unwrap()).collect::<Vec<_>>()
             })

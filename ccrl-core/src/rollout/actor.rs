@@ -1,0 +1,110 @@
+//! The deterministic actor's batched passes in the rollout's number type:
+//! the forward pass that acts at every step, and the reverse pass that
+//! pulls an action cotangent back to the weights and the state.
+
+use super::forward::StepPolicy;
+use crate::mlp::{MlpScratch, MlpTape};
+use crate::policy::Actor;
+use crate::rng::StreamRng;
+use crate::scalar::NetScalar;
+use faer::MatRef;
+
+/// The actor's weights, inputs and tapes for one chunk, in number type `T`.
+pub(super) struct ActorPasses<T> {
+    cap: usize,
+    n: usize,
+    params: Vec<T>,
+    /// `s_0 .. s_N` as the network saw them (`T`), for its reverse pass.
+    inputs: Vec<T>,
+    tapes: Vec<MlpTape<T>>,
+    scratch: MlpScratch<T>,
+    /// The action cotangent through the squash.
+    cotangent: Vec<T>,
+    dx: Vec<T>,
+}
+
+impl<T: NetScalar> ActorPasses<T> {
+    /// Room for `cap` trajectories of `horizon` steps.
+    pub(super) fn new(actor: &Actor, cap: usize, horizon: usize) -> Self {
+        let (n, m) = (actor.net.input_dim(), actor.net.output_dim());
+        Self {
+            cap,
+            n,
+            params: Vec::with_capacity(actor.net.num_params()),
+            inputs: vec![T::default(); (horizon + 1) * cap * n],
+            tapes: (0..=horizon).map(|_| actor.net.new_tape(cap)).collect(),
+            scratch: actor.net.new_scratch(cap),
+            cotangent: vec![T::default(); cap * m],
+            dx: vec![T::default(); cap * n],
+        }
+    }
+
+    /// About the bytes of [`ActorPasses::new`]'s activations.
+    pub(super) fn bytes(actor: &Actor, cap: usize, horizon: usize) -> f64 {
+        let net_bytes = std::mem::size_of::<T>() as f64;
+        let width = actor.net.sizes().iter().sum::<usize>() as f64;
+        net_bytes * (horizon as f64 + 1.0) * cap as f64 * (actor.net.input_dim() as f64 + width)
+    }
+
+    /// Takes the actor's current weights, in `T`.
+    pub(super) fn load(&mut self, actor: &Actor) {
+        self.params.clear();
+        self.params.extend(actor.net.params().iter().map(|&p| T::from_f64(p)));
+    }
+
+    /// The squashed actions at step `t`'s states.
+    fn forward(&mut self, actor: &Actor, t: usize, states: &[f64], rows: usize, actions: &mut [f64]) {
+        let n = self.n;
+        let inputs = &mut self.inputs[t * self.cap * n..][..rows * n];
+        for (dst, src) in inputs.iter_mut().zip(states) {
+            *dst = T::from_f64(*src);
+        }
+        let x = MatRef::from_column_major_slice(inputs, rows, n);
+        actor.net.forward_with(&self.params, x, &mut self.tapes[t]);
+        actor.squash_outputs(&self.tapes[t], actions);
+    }
+
+    /// Pulls the action cotangent `g` at step `t` (`rows x m`) through the
+    /// squash and the actor: adds the weight gradient to `grad` and
+    /// `g dpi/ds` to `lam` (`rows x n`).
+    pub(super) fn pull_back(
+        &mut self,
+        actor: &Actor,
+        (t, rows): (usize, usize),
+        actions: &[f64],
+        g: &[f64],
+        grad: &mut [T],
+        lam: &mut [f64],
+    ) {
+        let n = self.n;
+        let squash = actor.squash();
+        for (idx, (gt, (gv, av))) in self.cotangent[..g.len()].iter_mut().zip(g.iter().zip(actions)).enumerate() {
+            *gt = T::from_f64(gv * squash.derivative_from_output(idx / rows, *av));
+        }
+        let x = MatRef::from_column_major_slice(&self.inputs[t * self.cap * n..][..rows * n], rows, n);
+        actor.net.backward_with(
+            &self.params,
+            x,
+            &self.tapes[t],
+            &self.cotangent[..g.len()],
+            Some(grad),
+            Some(&mut self.dx[..rows * n]),
+            &mut self.scratch,
+        );
+        for (l, d) in lam.iter_mut().zip(&self.dx[..rows * n]) {
+            *l += d.to_f64();
+        }
+    }
+}
+
+/// The actor acting through its passes: the [`StepPolicy`] of a rollout.
+pub(super) struct Acting<'a, T> {
+    pub(super) actor: &'a Actor,
+    pub(super) passes: &'a mut ActorPasses<T>,
+}
+
+impl<T: NetScalar> StepPolicy for Acting<'_, T> {
+    fn act(&mut self, t: usize, states: &[f64], rows: usize, actions: &mut [f64], _rng: &mut StreamRng) {
+        self.passes.forward(self.actor, t, states, rows, actions);
+    }
+}

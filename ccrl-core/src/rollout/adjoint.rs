@@ -1,0 +1,191 @@
+//! The adjoint pass over one chunk, backwards from `s_N`: for every head,
+//! `lam_t = dL/ds_t` and the action cotangent `g_t`, from the plant's
+//! exact local derivatives and the cotangents the [`Objective`] supplies.
+
+use super::actor::ActorPasses;
+use super::objective::Objective;
+use super::trajectories::Trajectories;
+use crate::jacobian::{JacobianWorkspace, LocalDerivatives};
+use crate::policy::Actor;
+use crate::scalar::NetScalar;
+use crate::System;
+
+/// The reverse pass's buffers for one chunk.
+pub(super) struct Adjoint<T> {
+    cap: usize,
+    /// Per head: `lam` (`rows x n`) and `g` (`rows x m`), column-major.
+    lam: Vec<Vec<f64>>,
+    g: Vec<Vec<f64>>,
+    /// Per head: the actor's weight gradient over the chunk.
+    pub(super) grads: Vec<Vec<T>>,
+    /// Per head: this step's `dL/dr_t`, and `beta`.
+    rho: Vec<Option<f64>>,
+    beta: Vec<f64>,
+    jac: JacobianWorkspace,
+    local: LocalDerivatives,
+    s: Vec<f64>,
+    a: Vec<f64>,
+    hs: Vec<f64>,
+    lam_new: Vec<f64>,
+}
+
+/// What every part of one chunk's reverse pass reads.
+pub(super) struct Inputs<'r, S, O: Objective> {
+    pub(super) system: &'r S,
+    pub(super) objective: &'r O,
+    pub(super) heads: &'r [O::Head],
+    pub(super) actor: &'r Actor,
+    pub(super) paths: &'r Trajectories,
+}
+
+impl<T: NetScalar> Adjoint<T> {
+    /// Buffers for `cap` trajectories of `system` under `actor`.
+    pub(super) fn new<S: System>(system: &S, actor: &Actor, cap: usize) -> Self {
+        let n = system.state_dim();
+        let jac = JacobianWorkspace::new(system);
+        Self {
+            cap,
+            lam: Vec::new(),
+            g: Vec::new(),
+            grads: Vec::new(),
+            rho: Vec::new(),
+            beta: Vec::new(),
+            local: jac.new_local(),
+            jac,
+            s: vec![0.0; n],
+            a: vec![0.0; system.action_dim()],
+            hs: vec![0.0; n],
+            lam_new: vec![0.0; n],
+        }
+        .with_heads(2, actor.net.num_params())
+    }
+
+    /// Room for `heads` heads (at least), with zeroed gradients.
+    fn with_heads(mut self, heads: usize, params: usize) -> Self {
+        self.reset(heads, params);
+        self
+    }
+
+    fn reset(&mut self, heads: usize, params: usize) {
+        let (n, m) = (self.s.len(), self.a.len());
+        while self.lam.len() < heads {
+            self.lam.push(vec![0.0; self.cap * n]);
+            self.g.push(vec![0.0; self.cap * m]);
+            self.grads.push(vec![T::default(); params]);
+        }
+        for g in &mut self.grads {
+            g.fill(T::default());
+        }
+    }
+
+    /// The whole pass; the gradients are left in `self.grads[..heads]`.
+    pub(super) fn run<S: System, O: Objective>(
+        &mut self,
+        inputs: &Inputs<'_, S, O>,
+        passes: &mut ActorPasses<T>,
+        chunk: &mut O::Chunk,
+    ) {
+        let (objective, heads) = (inputs.objective, inputs.heads);
+        self.reset(heads.len(), inputs.actor.net.num_params());
+        self.beta.clear();
+        self.beta.extend(heads.iter().map(|h| objective.constraint_scale(h)));
+        let needs_cost = self.beta.iter().any(|b| *b != 0.0);
+        let horizon = inputs.paths.horizon();
+        self.terminal(inputs, chunk, needs_cost);
+        self.pull_back(inputs, passes, horizon);
+        for t in (0..horizon).rev() {
+            self.step(inputs, chunk, t, needs_cost);
+            self.pull_back(inputs, passes, t);
+        }
+    }
+
+    /// `lam_N` and `g_N`: the objective's terminal cotangents, plus the
+    /// cost of `h(s_N)`.
+    fn terminal<S: System, O: Objective>(&mut self, inputs: &Inputs<'_, S, O>, chunk: &mut O::Chunk, needs_cost: bool) {
+        let paths = inputs.paths;
+        let ((n, m, _), rows, horizon) = (paths.dims(), paths.rows(), paths.horizon());
+        for (k, head) in inputs.heads.iter().enumerate() {
+            inputs.objective.terminal(chunk, paths, head, &mut self.lam[k][..rows * n], &mut self.g[k][..rows * m]);
+        }
+        if !needs_cost {
+            return;
+        }
+        for i in 0..rows {
+            if !inputs.objective.counts_constraint(chunk, i, horizon) {
+                continue;
+            }
+            paths.state(horizon, i, &mut self.s);
+            let h = self.jac.constraint(inputs.system, &self.s, &mut self.hs);
+            let w = inputs.objective.constraint_cotangent(h);
+            for (lam, beta) in self.lam.iter_mut().zip(&self.beta) {
+                for j in 0..n {
+                    lam[i + j * rows] += beta * w * self.hs[j];
+                }
+            }
+        }
+    }
+
+    /// One step back, from `lam_{t+1}` to `lam_t` and `g_t`, before the
+    /// actor's part of `lam_t` is added.
+    fn step<S: System, O: Objective>(
+        &mut self,
+        inputs: &Inputs<'_, S, O>,
+        chunk: &O::Chunk,
+        t: usize,
+        needs_cost: bool,
+    ) {
+        let (objective, paths) = (inputs.objective, inputs.paths);
+        self.rho.clear();
+        self.rho.extend(inputs.heads.iter().map(|h| objective.reward_cotangent(h, t)));
+        let needs_reward = self.rho.iter().any(Option::is_some);
+        for i in 0..paths.rows() {
+            paths.state(t, i, &mut self.s);
+            paths.action(t, i, &mut self.a);
+            let want_cost = needs_cost && t >= 1 && objective.counts_constraint(chunk, i, t);
+            let xi = paths.noise(t, i);
+            self.jac.local(inputs.system, &self.s, &self.a, xi, needs_reward, want_cost, &mut self.local);
+            let cost_w = if want_cost { objective.constraint_cotangent(self.local.constraint) } else { 0.0 };
+            for k in 0..inputs.heads.len() {
+                self.step_row(k, i, paths.rows(), cost_w);
+            }
+        }
+    }
+
+    /// Head `k`, trajectory `i`: `g_t = rho dr/da + lam_{t+1} df/da` and
+    /// `lam_t = rho dr/ds + lam_{t+1} df/ds + beta c' dh/ds`.
+    fn step_row(&mut self, k: usize, i: usize, rows: usize, cost_w: f64) {
+        let (n, m) = (self.s.len(), self.a.len());
+        let (rho, beta, local) = (self.rho[k], self.beta[k], &self.local);
+        let (lam, g) = (&mut self.lam[k], &mut self.g[k]);
+        for kk in 0..m {
+            let mut v = rho.map_or(0.0, |rho| rho * local.ra[kk]);
+            for j in 0..n {
+                v += lam[i + j * rows] * local.fa[j * m + kk];
+            }
+            g[i + kk * rows] = v;
+        }
+        for j in 0..n {
+            let mut v = rho.map_or(0.0, |rho| rho * local.rs[j]);
+            for l in 0..n {
+                v += lam[i + l * rows] * local.fs[l * n + j];
+            }
+            if cost_w != 0.0 {
+                v += beta * cost_w * local.hs[j];
+            }
+            self.lam_new[j] = v;
+        }
+        for j in 0..n {
+            lam[i + j * rows] = self.lam_new[j];
+        }
+    }
+
+    /// Every head's `g_t` through the actor at step `t`.
+    fn pull_back<S, O: Objective>(&mut self, inputs: &Inputs<'_, S, O>, passes: &mut ActorPasses<T>, t: usize) {
+        let paths = inputs.paths;
+        let ((n, m, _), rows) = (paths.dims(), paths.rows());
+        for k in 0..inputs.heads.len() {
+            let (g, lam) = (&self.g[k][..rows * m], &mut self.lam[k][..rows * n]);
+            passes.pull_back(inputs.actor, (t, rows), paths.actions(t), g, &mut self.grads[k], lam);
+        }
+    }
+}

@@ -1,0 +1,152 @@
+//! The rollout engine with a method-neutral objective defined here: the
+//! adjoint gradient of `mean(sum_t rho^t r_t + beta sum_{t>=1} h(s_t))`
+//! against finite differences, and recomputed forward passes against
+//! stored ones.
+
+use ccrl_core::activation::Activation;
+use ccrl_core::bounds::ActionBounds;
+use ccrl_core::initial::InitialDistribution;
+use ccrl_core::mlp::Mlp;
+use ccrl_core::noise::standard_normal;
+use ccrl_core::policy::Actor;
+use ccrl_core::rng::{stream, Purpose};
+use ccrl_core::rollout::{Objective, Rollout, RolloutRun, RolloutSettings, Storage, Trajectories};
+use ccrl_core::scalar::Precision;
+use ccrl_core::{Real, System};
+use rand::{Rng, RngExt};
+
+/// A nonlinear two-state plant.
+struct Swing {
+    bounds: ActionBounds,
+}
+
+impl System for Swing {
+    fn state_dim(&self) -> usize {
+        2
+    }
+    fn action_dim(&self) -> usize {
+        1
+    }
+    fn noise_dim(&self) -> usize {
+        1
+    }
+    fn action_bounds(&self) -> &ActionBounds {
+        &self.bounds
+    }
+    fn step<D: Real>(&self, s: &[D], a: &[D], xi: &[D], next: &mut [D]) {
+        next[0] = s[0] + s[1] * 0.1;
+        next[1] = s[1] * 0.95 - s[0].sin() * 0.1 + a[0] * 0.1 + xi[0] * 0.03;
+    }
+    fn reward<D: Real>(&self, s: &[D], a: &[D]) -> D {
+        -(s[0] * s[0]) - a[0] * a[0] * 0.1
+    }
+    fn constraint<D: Real>(&self, s: &[D]) -> D {
+        s[0] * s[1] - 0.2
+    }
+    fn sample_noise<R: Rng + ?Sized>(&self, rng: &mut R, xi: &mut [f64]) {
+        xi[0] = standard_normal(rng);
+    }
+}
+
+/// `mean(sum_{t<N} rho^t r_t + beta sum_{t=1..N} h(s_t))`: a linear cost,
+/// no terminal value, nothing kept per chunk but the chunk's sums.
+struct Linear {
+    rho: f64,
+    trajectories: usize,
+}
+
+impl Objective for Linear {
+    type Chunk = (f64, f64);
+    type Totals = (f64, f64);
+    type Head = f64;
+
+    fn new_chunk(&self, _cap: usize) -> (f64, f64) {
+        (0.0, 0.0)
+    }
+    fn fits(&self, _chunk: &(f64, f64)) -> bool {
+        true
+    }
+    fn chunk_bytes(&self, _cap: usize) -> f64 {
+        0.0
+    }
+    fn measure(&self, paths: &Trajectories, chunk: &mut (f64, f64)) {
+        *chunk = (0.0, 0.0);
+        for t in 0..paths.horizon() {
+            for i in 0..paths.rows() {
+                chunk.0 += self.rho.powi(t as i32) * paths.reward(t, i);
+                chunk.1 += paths.constraint(t, i);
+            }
+        }
+    }
+    fn totals(&self) -> (f64, f64) {
+        (0.0, 0.0)
+    }
+    fn accumulate(&self, totals: &mut (f64, f64), _paths: &Trajectories, chunk: &(f64, f64)) {
+        totals.0 += chunk.0 / self.trajectories as f64;
+        totals.1 += chunk.1 / self.trajectories as f64;
+    }
+    fn reward_cotangent(&self, _beta: &f64, t: usize) -> Option<f64> {
+        Some(self.rho.powi(t as i32) / self.trajectories as f64)
+    }
+    fn constraint_scale(&self, beta: &f64) -> f64 {
+        *beta
+    }
+    fn counts_constraint(&self, _chunk: &(f64, f64), _i: usize, _t: usize) -> bool {
+        true
+    }
+    fn constraint_cotangent(&self, _h: f64) -> f64 {
+        1.0 / self.trajectories as f64
+    }
+    fn terminal(&self, _: &mut (f64, f64), _: &Trajectories, _: &f64, lam: &mut [f64], g: &mut [f64]) {
+        lam.fill(0.0);
+        g.fill(0.0);
+    }
+}
+
+const BETA: f64 = 0.7;
+
+fn setup() -> (Swing, InitialDistribution, Actor) {
+    let sys = Swing { bounds: ActionBounds::new(vec![-1.0], vec![1.0]).unwrap() };
+    let init = InitialDistribution::UniformBox { low: vec![-0.5, -0.5], high: vec![0.5, 0.5] };
+    let mut rng = stream(2, Purpose::Init, 0, 0);
+    let actor = Actor::new(Mlp::new(&[2, 6, 1], Activation::Tanh, &mut rng).unwrap(), sys.bounds.clone()).unwrap();
+    (sys, init, actor)
+}
+
+fn run(sys: &Swing, init: &InitialDistribution, actor: &Actor, storage: Storage, grad: bool) -> RolloutRun<(f64, f64)> {
+    let sizes = RolloutSettings { trajectories: 11, horizon: 9, chunk_size: 3, precision: Precision::F64 };
+    let objective = Linear { rho: 0.9, trajectories: sizes.trajectories };
+    let mut engine = Rollout::new(sys, init, sizes).unwrap();
+    engine.set_storage(storage);
+    engine.run(actor, &objective, 3, 1, |_, _| if grad { vec![BETA] } else { vec![] }).unwrap()
+}
+
+#[test]
+fn adjoint_gradient_of_a_neutral_objective_matches_finite_differences() {
+    let (sys, init, actor) = setup();
+    let exact = run(&sys, &init, &actor, Storage::Stored, true).gradients.remove(0);
+    let mut rng = stream(5, Purpose::Other, 0, 0);
+    for _ in 0..3 {
+        let dir: Vec<f64> = (0..actor.net.num_params()).map(|_| 2.0 * rng.random::<f64>() - 1.0).collect();
+        let value = |step: f64| {
+            let mut a = actor.clone();
+            for (p, d) in a.net.params_mut().iter_mut().zip(&dir) {
+                *p += step * d;
+            }
+            let (r, c) = run(&sys, &init, &a, Storage::Stored, false).totals;
+            r + BETA * c
+        };
+        let h = 1e-6;
+        let fd = (value(h) - value(-h)) / (2.0 * h);
+        let an: f64 = exact.iter().zip(&dir).map(|(g, d)| g * d).sum();
+        assert!((fd - an).abs() <= 1e-6 * (1.0 + fd.abs()), "finite difference {fd} vs adjoint {an}");
+    }
+}
+
+#[test]
+fn recomputed_forward_passes_give_the_stored_results() {
+    let (sys, init, actor) = setup();
+    let stored = run(&sys, &init, &actor, Storage::Stored, true);
+    assert_eq!(stored, run(&sys, &init, &actor, Storage::Recompute, true));
+    assert_eq!(stored.safe.len(), 11);
+}
