@@ -30,6 +30,7 @@ use crate::{Error, Result};
 use ccrl_core::adam::Adam;
 use ccrl_core::initial::InitialDistribution;
 use ccrl_core::input_map::InputMap;
+use ccrl_core::phase_meter::{self, Phase};
 use ccrl_core::policy::{Actor, Critic};
 use ccrl_core::rng::{stream, Purpose};
 use ccrl_core::rollout::{RolloutSettings, Storage};
@@ -376,12 +377,14 @@ impl<S: System> Trainer for Ccac<'_, S> {
 
         let actor_lr = self.config.actor_lr.at(k);
         let critic_lr = self.config.critic_lr.at(k);
+        let optimiser = phase_meter::span(Phase::Optimiser);
         let actor_change = update(&mut self.previous, self.actor.net.params_mut(), |p| {
             self.actor_opt.descend(p, &self.step, actor_lr)
         });
         let critic_change = update(&mut self.previous, self.critic.net.params_mut(), |p| {
             self.critic_opt.descend(p, &outcome.critic_gradient, critic_lr)
         });
+        drop(optimiser);
         check_finite(k, "actor parameters", self.actor.net.params())?;
         check_finite(k, "critic parameters", self.critic.net.params())?;
         self.iteration += 1;

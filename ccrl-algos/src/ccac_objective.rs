@@ -14,6 +14,7 @@
 //! A reverse pass differentiates `alpha J_r + beta J_c` ([`Head`]).
 
 use ccrl_core::mlp::{MlpScratch, MlpTape};
+use ccrl_core::phase_meter::{self, Phase};
 use ccrl_core::policy::Critic;
 use ccrl_core::rollout::{Objective, RolloutSettings, Trajectories};
 use ccrl_core::{Error, Result};
@@ -217,6 +218,7 @@ impl CcacObjective<'_> {
     /// The critic at `(s_N, a_N)` and at the fitted states, its targets and
     /// its semi-gradient.
     fn fit_critic(&self, paths: &Trajectories, ch: &mut CcacChunk) {
+        let _span = phase_meter::span(Phase::Critic);
         let ((n, m, _), rows) = (paths.dims(), paths.rows());
         let (st, big_n) = (self.settings, self.horizon);
         let (stride, count) = (st.critic_states.stride(big_n), st.critic_states.count(big_n));
@@ -336,6 +338,7 @@ impl Objective for CcacObjective<'_> {
             g.fill(0.0);
             return;
         }
+        let _span = phase_meter::span(Phase::Critic);
         let ((n, m, _), rows) = (paths.dims(), paths.rows());
         let discount_n = self.settings.gamma.powi(self.horizon as i32);
         ch.dout[..rows].fill(head.alpha * discount_n * self.inv_m());

@@ -19,6 +19,7 @@ use anyhow::{Context, Result};
 use ccrl_algos::method::Method;
 use ccrl_algos::methods::ccac::CcacMethod;
 use ccrl_algos::trainer::Trainer;
+use ccrl_core::phase_meter::{self, Phase, PhaseTally};
 use ccrl_core::product_meter::{self, ProductShape, ProductTally};
 use ccrl_core::scalar::Precision;
 use ccrl_core::Plant;
@@ -74,6 +75,38 @@ pub struct IterationTiming {
     pub floor: f64,
     /// Share of the metered iteration's thread time spent in products.
     pub product_share: f64,
+    /// Shares of the metered iteration's thread time in the actor's passes,
+    /// the critic, the plant and its Jacobians, and the optimisers (the
+    /// products lie inside the first two).
+    pub phase_shares: PhaseShares,
+    /// Share of the metered iteration's wall time outside the parallel
+    /// regions.
+    pub serial_share: f64,
+}
+
+/// Shares of an iteration's thread time by [`Phase`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PhaseShares {
+    /// The actor's batched passes, products included.
+    pub actor: f64,
+    /// The critic's passes and fit, products included.
+    pub critic: f64,
+    /// The plant's steps and Jacobians, and the adjoint's step.
+    pub plant: f64,
+    /// Both Adam steps.
+    pub optimiser: f64,
+}
+
+impl PhaseShares {
+    fn of(tally: &PhaseTally, thread_seconds: f64) -> Self {
+        let share = |p| tally.seconds(p) / thread_seconds;
+        Self {
+            actor: share(Phase::Network),
+            critic: share(Phase::Critic),
+            plant: share(Phase::Plant),
+            optimiser: share(Phase::Optimiser),
+        }
+    }
 }
 
 impl IterationTiming {
@@ -147,11 +180,13 @@ pub(crate) fn bench_training_on<S: Plant>(
     let mut timings = Vec::with_capacity(runs.len());
     for ((precision, threads), (pool, mut trainer, seconds)) in variants.into_iter().zip(runs) {
         product_meter::start();
+        phase_meter::start();
         let start = Instant::now();
         let metered = pool.install(|| trainer.next_iter());
         let wall = start.elapsed().as_secs_f64();
-        let tally = product_meter::stop();
+        let (tally, phases) = (product_meter::stop(), phase_meter::stop());
         metered?;
+        let thread_seconds = wall * threads as f64;
         let floor = floor_seconds(&tally, &mut isolated) / threads as f64;
         timings.push(IterationTiming {
             precision,
@@ -160,7 +195,9 @@ pub(crate) fn bench_training_on<S: Plant>(
             seconds,
             flops: tally.flops(),
             floor,
-            product_share: tally.seconds / (wall * threads as f64),
+            product_share: tally.seconds / thread_seconds,
+            phase_shares: PhaseShares::of(&phases, thread_seconds),
+            serial_share: 1.0 - phases.seconds(Phase::Parallel) / wall,
         });
     }
     Ok(timings)
@@ -199,22 +236,37 @@ fn precision_name(p: Precision) -> &'static str {
 
 fn markdown(config: &ExperimentConfig, plan: &TrainingBenchPlan, timings: &[IterationTiming]) -> String {
     let mut md = format!(
-        "# One training iteration of {}\n\nMedian over {} iterations per variant (after {} untimed), the variants taking turns. Floor: the iteration's own products (counted on one metered iteration) timed alone on one thread, divided by the threads.\n\n| actor passes | threads | median (s) | min–max (s) | GFLOP | floor (s) | × floor | in products | product rate (GFLOP/s per thread) |\n|---|---|---|---|---|---|---|---|---|\n",
+        "# One training iteration of {}\n\nMedian over {} iterations per variant (after {} untimed), the variants taking turns. Floor: the iteration's own products (counted on one metered iteration) timed alone on one thread, divided by the threads.\n\n| actor passes | threads | median (s) | min–max (s) | GFLOP | floor (s) | × floor | product rate (GFLOP/s per thread) |\n|---|---|---|---|---|---|---|---|\n",
         config.name, plan.iterations, plan.warmup
     );
     for t in timings {
         let (lo, hi) = t.seconds.iter().fold((f64::INFINITY, 0.0f64), |(l, h), &s| (l.min(s), h.max(s)));
         let _ = writeln!(
             md,
-            "| {} | {} | {:.4} | {lo:.4}–{hi:.4} | {:.2} | {:.4} | {:.2} | {:.0}% | {:.1} |",
+            "| {} | {} | {:.4} | {lo:.4}–{hi:.4} | {:.2} | {:.4} | {:.2} | {:.1} |",
             precision_name(t.precision),
             t.threads,
             t.median,
             t.flops / 1e9,
             t.floor,
             t.floor_multiple(),
-            100.0 * t.product_share,
             t.product_rate()
+        );
+    }
+    md.push_str("\nWhere the metered iteration spent its time: shares of thread time (wall time times threads); the products lie inside the actor's passes and the critic; serial is the share of wall time outside the parallel regions.\n\n| actor passes | threads | products | actor passes | critic | plant, Jacobians, adjoint step | optimisers | serial |\n|---|---|---|---|---|---|---|---|\n");
+    for t in timings {
+        let (p, pct) = (&t.phase_shares, |x: f64| format!("{:.0}%", 100.0 * x));
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | {} | {} | {} | {} |",
+            precision_name(t.precision),
+            t.threads,
+            pct(t.product_share),
+            pct(p.actor),
+            pct(p.critic),
+            pct(p.plant),
+            pct(p.optimiser),
+            pct(t.serial_share)
         );
     }
     for p in &plan.precisions {
@@ -227,18 +279,25 @@ fn markdown(config: &ExperimentConfig, plan: &TrainingBenchPlan, timings: &[Iter
 }
 
 fn csv(timings: &[IterationTiming]) -> String {
-    let mut s = String::from("precision,threads,median_seconds,flops,floor_seconds,floor_multiple,product_share\n");
+    let mut s = String::from(
+        "precision,threads,median_seconds,flops,floor_seconds,floor_multiple,product_share,actor_share,critic_share,plant_share,optimiser_share,serial_share\n",
+    );
     for t in timings {
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{}",
             precision_name(t.precision),
             t.threads,
             t.median,
             t.flops,
             t.floor,
             t.floor_multiple(),
-            t.product_share
+            t.product_share,
+            t.phase_shares.actor,
+            t.phase_shares.critic,
+            t.phase_shares.plant,
+            t.phase_shares.optimiser,
+            t.serial_share
         );
     }
     s

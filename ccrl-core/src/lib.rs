@@ -27,6 +27,7 @@ pub mod memory;
 pub mod mlp;
 pub mod noise;
 pub mod noise_density;
+pub mod phase_meter;
 pub mod plant;
 pub mod policy;
 pub mod product_meter;

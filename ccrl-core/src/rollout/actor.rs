@@ -4,6 +4,7 @@
 
 use super::forward::StepPolicy;
 use crate::mlp::{MlpScratch, MlpTape};
+use crate::phase_meter::{self, Phase};
 use crate::policy::Actor;
 use crate::rng::StreamRng;
 use crate::scalar::NetScalar;
@@ -54,6 +55,7 @@ impl<T: NetScalar> ActorPasses<T> {
 
     /// The squashed actions at step `t`'s states.
     fn forward(&mut self, actor: &Actor, t: usize, states: &[f64], rows: usize, actions: &mut [f64]) {
+        let _span = phase_meter::span(Phase::Network);
         let n = self.n;
         let inputs = &mut self.inputs[t * self.cap * n..][..rows * n];
         for (dst, src) in inputs.iter_mut().zip(states) {
@@ -76,6 +78,7 @@ impl<T: NetScalar> ActorPasses<T> {
         grad: &mut [T],
         lam: &mut [f64],
     ) {
+        let _span = phase_meter::span(Phase::Network);
         let n = self.n;
         let squash = actor.squash();
         for (idx, (gt, (gv, av))) in self.cotangent[..g.len()].iter_mut().zip(g.iter().zip(actions)).enumerate() {

@@ -6,6 +6,7 @@ use super::actor::ActorPasses;
 use super::objective::Objective;
 use super::trajectories::Trajectories;
 use crate::jacobian::{JacobianWorkspace, LocalDerivatives};
+use crate::phase_meter::{self, Phase};
 use crate::policy::Actor;
 use crate::scalar::NetScalar;
 use crate::System;
@@ -110,6 +111,7 @@ impl<T: NetScalar> Adjoint<T> {
         if !needs_cost {
             return;
         }
+        let _span = phase_meter::span(Phase::Plant);
         for i in 0..rows {
             if !inputs.objective.counts_constraint(chunk, i, horizon) {
                 continue;
@@ -134,6 +136,7 @@ impl<T: NetScalar> Adjoint<T> {
         t: usize,
         needs_cost: bool,
     ) {
+        let _span = phase_meter::span(Phase::Plant);
         let (objective, paths) = (inputs.objective, inputs.paths);
         self.rho.clear();
         self.rho.extend(inputs.heads.iter().map(|h| objective.reward_cotangent(h, t)));

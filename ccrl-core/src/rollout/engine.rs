@@ -9,6 +9,7 @@ use super::settings::RolloutSettings;
 use super::storage::{pool_width, Storage};
 use super::workspace::{Workspace, Workspaces};
 use crate::initial::InitialDistribution;
+use crate::phase_meter::{self, Phase};
 use crate::policy::Actor;
 use crate::rng::{stream, Purpose};
 use crate::scalar::{NetScalar, Precision};
@@ -157,7 +158,9 @@ impl<S: System, O: Objective> Pass<'_, S, O> {
         let mut totals = self.objective.totals();
         for (start, len) in self.batches(spaces.chunks.len()) {
             let batch = &mut spaces.chunks[..len];
+            let parallel = phase_meter::span(Phase::Parallel);
             batch.par_iter_mut().enumerate().for_each(|(j, ws)| self.forward(ws, start + j));
+            drop(parallel);
             for ws in batch.iter() {
                 safe.extend_from_slice(ws.paths.safe());
                 self.objective.accumulate(&mut totals, &ws.paths, &ws.method);
@@ -180,6 +183,7 @@ impl<S: System, O: Objective> Pass<'_, S, O> {
         }
         for (start, len) in self.batches(spaces.chunks.len()) {
             let batch = &mut spaces.chunks[..len];
+            let parallel = phase_meter::span(Phase::Parallel);
             batch.par_iter_mut().enumerate().for_each(|(j, ws)| {
                 // The chunk's draws are keyed by its index, so the forward
                 // pass done again is the one the totals saw.
@@ -191,6 +195,7 @@ impl<S: System, O: Objective> Pass<'_, S, O> {
                 let inputs = Inputs { system, objective, heads, actor: actor_net, paths };
                 adjoint.run(&inputs, actor, method);
             });
+            drop(parallel);
             for ws in batch.iter() {
                 for (acc, g) in gradients.iter_mut().zip(&ws.adjoint.grads) {
                     for (a, v) in acc.iter_mut().zip(g) {

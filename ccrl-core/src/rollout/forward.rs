@@ -8,6 +8,7 @@
 
 use super::trajectories::{scatter, Trajectories};
 use crate::initial::InitialDistribution;
+use crate::phase_meter::{self, Phase};
 use crate::rng::StreamRng;
 use crate::simulator::Simulator;
 
@@ -52,6 +53,7 @@ pub fn simulate<P: Simulator + ?Sized>(
 /// Steps every trajectory from `s_t` to `s_{t+1}`, recording the reward,
 /// the constraint value and the noise drawn.
 fn step<P: Simulator + ?Sized>(plant: &P, rng: &mut StreamRng, t: usize, paths: &mut Trajectories) {
+    let _span = phase_meter::span(Phase::Plant);
     let (cap, rows, n, m, q) = (paths.cap, paths.rows, paths.n, paths.m, paths.q);
     let (s, a, next) = &mut paths.row;
     for i in 0..rows {
