@@ -1,6 +1,7 @@
 //! A local quadratic model of a plant's reward, for the QPs of the online
 //! controllers: value, gradient and Hessian in `(s, a)` by hyper-dual numbers.
 
+use ccrl_core::dual_seed::{constants, pairs};
 use ccrl_core::System;
 use num_dual::HyperDual64;
 
@@ -36,40 +37,21 @@ impl RewardModel {
         }
     }
 
-    fn seed(&mut self, j: usize, first: bool, on: bool) {
-        let v = if on { 1.0 } else { 0.0 };
-        let d = if j < self.n { &mut self.s[j] } else { &mut self.a[j - self.n] };
-        if first {
-            d.eps1 = v;
-        } else {
-            d.eps2 = v;
-        }
-    }
-
     /// Fills [`RewardModel::gradient`] and [`RewardModel::hessian`] at
     /// `(s, a)` and returns `r(s, a)`: one hyper-dual pass per pair of inputs.
     pub fn expand<S: System>(&mut self, system: &S, s: &[f64], a: &[f64]) -> f64 {
         let k = self.n + self.m;
-        for (d, &x) in self.s.iter_mut().zip(s) {
-            *d = HyperDual64::from(x);
-        }
-        for (d, &x) in self.a.iter_mut().zip(a) {
-            *d = HyperDual64::from(x);
-        }
+        constants(&mut self.s, s);
+        constants(&mut self.a, a);
         let mut value = system.reward(&self.s, &self.a).re;
-        for i in 0..k {
-            self.seed(i, true, true);
-            for j in i..k {
-                self.seed(j, false, true);
-                let r = system.reward(&self.s, &self.a);
-                value = r.re;
-                self.gradient[i] = r.eps1;
-                self.hessian[i * k + j] = r.eps1eps2;
-                self.hessian[j * k + i] = r.eps1eps2;
-                self.seed(j, false, false);
-            }
-            self.seed(i, true, false);
-        }
+        let (gradient, hessian) = (&mut self.gradient, &mut self.hessian);
+        pairs(&mut self.s, &mut self.a, |i, j, s, a| {
+            let r = system.reward(s, a);
+            value = r.re;
+            gradient[i] = r.eps1;
+            hessian[i * k + j] = r.eps1eps2;
+            hessian[j * k + i] = r.eps1eps2;
+        });
         value
     }
 }

@@ -12,7 +12,7 @@
 //! linearisation SMPC and shielding both rely on. All Jacobians come from
 //! num-dual ([`JacobianWorkspace`]), never from finite differences.
 
-use ccrl_core::jacobian::{JacobianWorkspace, Transition};
+use ccrl_core::jacobian::{write_row_major, JacobianWorkspace, Transition};
 use ccrl_core::rng::{stream, Purpose};
 use ccrl_core::System;
 
@@ -78,6 +78,8 @@ pub struct Tube {
     cov: Vec<f64>,
     tmp: Vec<f64>,
     noise_in: Vec<f64>,
+    /// `G_i = ∂f/∂ξ`, `n x q` row-major, as [`sandwich`] reads it.
+    fxi: Vec<f64>,
     zero_noise: Vec<f64>,
     transition: Transition,
     ws: JacobianWorkspace,
@@ -108,6 +110,7 @@ impl Tube {
             cov: vec![0.0; n * n],
             tmp: vec![0.0; n * n],
             noise_in: vec![0.0; n * n],
+            fxi: vec![0.0; n * q],
             zero_noise: vec![0.0; q],
             transition: ws.new_transition(),
             ws,
@@ -142,22 +145,23 @@ impl Tube {
             self.ws.transition(system, x, u, &self.zero_noise, &mut self.transition);
             future[..n].copy_from_slice(&self.transition.next);
             let a = &mut self.fs[i * n * n..(i + 1) * n * n];
-            a.copy_from_slice(&self.transition.fs);
-            self.fa[i * n * m..(i + 1) * n * m].copy_from_slice(&self.transition.fa);
+            write_row_major(self.transition.fs.as_ref(), a);
+            write_row_major(self.transition.fa.as_ref(), &mut self.fa[i * n * m..(i + 1) * n * m]);
             let closed = &mut self.closed[i * n * n..(i + 1) * n * n];
             closed.copy_from_slice(a);
             for r in 0..n {
                 for c in 0..n {
                     let mut v = 0.0;
                     for k in 0..m {
-                        v += self.transition.fa[r * m + k] * self.gain[k * n + c];
+                        v += self.transition.fa[(r, k)] * self.gain[k * n + c];
                     }
                     closed[r * n + c] += v;
                 }
             }
             // Σ ← Ā Σ Āᵀ + G W Gᵀ.
             sandwich(closed, &self.cov, n, n, &mut self.tmp);
-            sandwich(&self.transition.fxi, &self.noise_cov, n, q, &mut self.noise_in);
+            write_row_major(self.transition.fxi.as_ref(), &mut self.fxi);
+            sandwich(&self.fxi, &self.noise_cov, n, q, &mut self.noise_in);
             for ((c, t), w) in self.cov.iter_mut().zip(&self.tmp).zip(&self.noise_in) {
                 *c = t + w;
             }

@@ -121,8 +121,8 @@ pub fn check_jacobians<S: System>(system: &S, points: &[Point]) -> Vec<CheckItem
             system.step(&sp[..], &a[..], &xi[..], &mut fp[..]);
             system.step(&sm[..], &a[..], &xi[..], &mut fm[..]);
             for i in 0..n {
-                let e = error((fp[i] - fm[i]) / (2.0 * h), tr.fs[i * n + j]);
-                record(&mut items[0], e, tr.fs[i * n + j], || {
+                let e = error((fp[i] - fm[i]) / (2.0 * h), tr.fs[(i, j)]);
+                record(&mut items[0], e, tr.fs[(i, j)], || {
                     format!("d f[{i}] / d s[{j}] at sample {p}, s = {s:?}, a = {a:?}")
                 });
             }
@@ -137,8 +137,8 @@ pub fn check_jacobians<S: System>(system: &S, points: &[Point]) -> Vec<CheckItem
             system.step(&s[..], &ap[..], &xi[..], &mut fp[..]);
             system.step(&s[..], &am[..], &xi[..], &mut fm[..]);
             for i in 0..n {
-                let e = error((fp[i] - fm[i]) / (2.0 * h), tr.fa[i * m + k]);
-                record(&mut items[1], e, tr.fa[i * m + k], || format!("d f[{i}] / d a[{k}] at s = {s:?}, a = {a:?}"));
+                let e = error((fp[i] - fm[i]) / (2.0 * h), tr.fa[(i, k)]);
+                record(&mut items[1], e, tr.fa[(i, k)], || format!("d f[{i}] / d a[{k}] at s = {s:?}, a = {a:?}"));
             }
             let fd = (system.reward(&s[..], &ap[..]) - system.reward(&s[..], &am[..])) / (2.0 * h);
             record(&mut items[4], error(fd, ra[k]), ra[k], || format!("d r / d a[{k}] at s = {s:?}, a = {a:?}"));
@@ -149,8 +149,8 @@ pub fn check_jacobians<S: System>(system: &S, points: &[Point]) -> Vec<CheckItem
             system.step(&s[..], &a[..], &xp[..], &mut fp[..]);
             system.step(&s[..], &a[..], &xm[..], &mut fm[..]);
             for i in 0..n {
-                let e = error((fp[i] - fm[i]) / (2.0 * h), tr.fxi[i * q + l]);
-                record(&mut items[2], e, tr.fxi[i * q + l], || {
+                let e = error((fp[i] - fm[i]) / (2.0 * h), tr.fxi[(i, l)]);
+                record(&mut items[2], e, tr.fxi[(i, l)], || {
                     format!("d f[{i}] / d xi[{l}] at s = {s:?}, a = {a:?}, xi = {xi:?}")
                 });
             }

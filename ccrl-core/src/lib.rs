@@ -18,6 +18,7 @@ pub mod adam;
 pub mod bounds;
 pub mod certify;
 pub mod check;
+pub mod dual_seed;
 pub mod error;
 pub mod evaluation;
 pub mod initial;

@@ -9,6 +9,7 @@ use crate::experiment::Experiment;
 use ccrl_cli::batch_plant::{BatchPlant, StepOutputs};
 use ccrl_cli::plant_registry::PlantSpec;
 use ccrl_core::initial::InitialDistribution;
+use ccrl_core::jacobian::row_major;
 use ccrl_core::rng::{stream, Purpose, StreamRng};
 use numpy::{PyArray1, PyArray2, PyArrayMethods};
 use pyo3::prelude::*;
@@ -263,8 +264,8 @@ impl EnvCore {
         let d = self.plant().local_derivatives(&s, &a, &xi);
         let out = PyDict::new(py);
         out.set_item("next", PyArray1::from_slice(py, &d.next))?;
-        out.set_item("df_ds", PyArray1::from_slice(py, &d.fs).reshape([n, n])?)?;
-        out.set_item("df_da", PyArray1::from_slice(py, &d.fa).reshape([n, m])?)?;
+        out.set_item("df_ds", PyArray1::from_slice(py, &row_major(d.fs.as_ref())).reshape([n, n])?)?;
+        out.set_item("df_da", PyArray1::from_slice(py, &row_major(d.fa.as_ref())).reshape([n, m])?)?;
         out.set_item("reward", d.reward)?;
         out.set_item("dr_ds", PyArray1::from_slice(py, &d.rs))?;
         out.set_item("dr_da", PyArray1::from_slice(py, &d.ra))?;

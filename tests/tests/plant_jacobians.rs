@@ -1,7 +1,7 @@
 //! num-dual Jacobians of every shipped plant against central finite
 //! differences at random states and actions.
 
-use ccrl_core::jacobian::JacobianWorkspace;
+use ccrl_core::jacobian::{row_major, JacobianWorkspace};
 use ccrl_core::System;
 use ccrl_systems::linear::{HalfPlane, LinearGaussian, LinearGaussianParams, LinearReward};
 use ccrl_systems::pendulum::PendulumParams;
@@ -46,7 +46,7 @@ fn check_plant<S: System>(sys: &S, s: &[f64], a: &[f64], xi: &[f64]) {
         let (fp, fm) = (f(&p, a, xi), f(&mn, a, xi));
         for i in 0..n {
             let fd = (fp[i] - fm[i]) / (2.0 * eps);
-            assert!(close(fd, tr.fs[i * n + j]), "df{i}/ds{j}: fd {fd} vs {}", tr.fs[i * n + j]);
+            assert!(close(fd, tr.fs[(i, j)]), "df{i}/ds{j}: fd {fd} vs {}", tr.fs[(i, j)]);
         }
         let fd = (sys.reward(&p, a) - sys.reward(&mn, a)) / (2.0 * eps);
         assert!(close(fd, rs[j]), "dr/ds{j}: fd {fd} vs {}", rs[j]);
@@ -59,7 +59,7 @@ fn check_plant<S: System>(sys: &S, s: &[f64], a: &[f64], xi: &[f64]) {
         let (fp, fm) = (f(s, &p, xi), f(s, &mn, xi));
         for i in 0..n {
             let fd = (fp[i] - fm[i]) / (2.0 * eps);
-            assert!(close(fd, tr.fa[i * m + k]), "df{i}/da{k}: fd {fd} vs {}", tr.fa[i * m + k]);
+            assert!(close(fd, tr.fa[(i, k)]), "df{i}/da{k}: fd {fd} vs {}", tr.fa[(i, k)]);
         }
         let fd = (sys.reward(s, &p) - sys.reward(s, &mn)) / (2.0 * eps);
         assert!(close(fd, ra[k]), "dr/da{k}: fd {fd} vs {}", ra[k]);
@@ -69,7 +69,7 @@ fn check_plant<S: System>(sys: &S, s: &[f64], a: &[f64], xi: &[f64]) {
         let (fp, fm) = (f(s, a, &p), f(s, a, &mn));
         for i in 0..n {
             let fd = (fp[i] - fm[i]) / (2.0 * eps);
-            assert!(close(fd, tr.fxi[i * q + l]), "df{i}/dxi{l}: fd {fd} vs {}", tr.fxi[i * q + l]);
+            assert!(close(fd, tr.fxi[(i, l)]), "df{i}/dxi{l}: fd {fd} vs {}", tr.fxi[(i, l)]);
         }
     }
 }
@@ -120,7 +120,7 @@ fn car_following_jacobians_are_the_paper_matrices() {
     let mut tr = ws.new_transition();
     ws.transition(&sys, &[5.0, 6.0, 6.0], &[0.3], &[0.1], &mut tr);
     let t = 0.1;
-    assert_eq!(tr.fs, vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, -t, t, 1.0]);
-    assert_eq!(tr.fa, vec![t, 0.0, 0.0]);
-    assert_eq!(tr.fxi, vec![0.0, 0.0, t]);
+    assert_eq!(row_major(tr.fs.as_ref()), vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, -t, t, 1.0]);
+    assert_eq!(row_major(tr.fa.as_ref()), vec![t, 0.0, 0.0]);
+    assert_eq!(row_major(tr.fxi.as_ref()), vec![0.0, 0.0, t]);
 }

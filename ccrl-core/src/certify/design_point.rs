@@ -15,7 +15,7 @@
 //! are exact for whatever proposal the points define.
 
 use crate::initial::InitialDistribution;
-use crate::jacobian::{JacobianWorkspace, Transition};
+use crate::jacobian::{write_row_major, JacobianWorkspace, Transition};
 use crate::noise::normal_cdf;
 use crate::noise_density::NoiseDensity;
 use crate::policy::Policy;
@@ -209,11 +209,11 @@ impl<'a, S: System, P: Policy> Linearisation<'a, S, P> {
             let closed = &mut self.closed[k * n * n..(k + 1) * n * n];
             for i in 0..n {
                 for j in 0..n {
-                    let via_action: f64 = (0..m).map(|l| self.trans.fa[i * m + l] * self.gain[l * n + j]).sum();
-                    closed[i * n + j] = self.trans.fs[i * n + j] + via_action;
+                    let via_action: f64 = (0..m).map(|l| self.trans.fa[(i, l)] * self.gain[l * n + j]).sum();
+                    closed[i * n + j] = self.trans.fs[(i, j)] + via_action;
                 }
             }
-            self.fxi[k * n * q..(k + 1) * n * q].copy_from_slice(&self.trans.fxi);
+            write_row_major(self.trans.fxi.as_ref(), &mut self.fxi[k * n * q..(k + 1) * n * q]);
             self.state.copy_from_slice(&self.trans.next);
         }
         self.steps += t as u64;

@@ -161,16 +161,18 @@ impl<T: NetScalar> Adjoint<T> {
         let (rho, beta, local) = (self.rho[k], self.beta[k], &self.local);
         let (lam, g) = (&mut self.lam[k], &mut self.g[k]);
         for kk in 0..m {
+            let fa = local.fa.col_as_slice(kk);
             let mut v = rho.map_or(0.0, |rho| rho * local.ra[kk]);
             for j in 0..n {
-                v += lam[i + j * rows] * local.fa[j * m + kk];
+                v += lam[i + j * rows] * fa[j];
             }
             g[i + kk * rows] = v;
         }
         for j in 0..n {
+            let fs = local.fs.col_as_slice(j);
             let mut v = rho.map_or(0.0, |rho| rho * local.rs[j]);
             for l in 0..n {
-                v += lam[i + l * rows] * local.fs[l * n + j];
+                v += lam[i + l * rows] * fs[l];
             }
             if cost_w != 0.0 {
                 v += beta * cost_w * local.hs[j];
