@@ -121,10 +121,13 @@ impl CcacConfig {
     /// Checks every range; errors name the field under `field`.
     pub fn validate(&self, field: &str) -> Result<()> {
         if !(self.delta > 0.0 && self.delta < 1.0) {
-            return Err(Error::config(format!("{field}.delta"), format!("must lie in (0, 1), got {}", self.delta)));
+            return Err(Error::out_of_range(
+                format!("{field}.delta"),
+                format!("must lie in (0, 1), got {}", self.delta),
+            ));
         }
         self.rollout_settings().validate().and_then(|_| self.objective_settings().validate()).map_err(|e| match e {
-            ccrl_core::Error::Invalid { what, message } => Error::config(format!("{field}.{what}"), message),
+            ccrl_core::Error::Config(e) => Error::Config(e.within(field)),
             other => other.into(),
         })?;
         self.penalty.validate(&format!("{field}.penalty"))?;
@@ -134,7 +137,7 @@ impl CcacConfig {
             .validate(&format!("{field}.actor_lr"))
             .and_then(|_| self.critic_lr.validate(&format!("{field}.critic_lr")))
             .map_err(|e| match e {
-                ccrl_core::Error::Invalid { what, message } => Error::config(what, message),
+                ccrl_core::Error::Config(e) => Error::Config(e),
                 other => other.into(),
             })?;
         self.stop.validate(&format!("{field}.stop"))
@@ -257,26 +260,26 @@ impl<'a, S: System> Ccac<'a, S> {
         let critic = Critic::new(state.critic.net, n, m)?;
         let expected: Vec<usize> = std::iter::once(n).chain(config.actor.hidden.iter().copied()).chain([m]).collect();
         if actor.net.sizes() != expected || actor.net.activation() != config.actor.activation {
-            return Err(Error::config("checkpoint", "its actor does not match the experiment's actor settings"));
+            return Err(Error::mismatch("checkpoint", "its actor does not match the experiment's actor settings"));
         }
         let wants_map = config.inputs != InputScaling::Raw;
         if actor.net.input_map().is_some() != wants_map || critic.net.input_map().is_some() != wants_map {
-            return Err(Error::config(
+            return Err(Error::mismatch(
                 "checkpoint",
                 "its networks' input scaling differs from the experiment's `inputs`",
             ));
         }
         if critic.net.output_map().is_some() != (config.critic_output != InputScaling::Raw) {
-            return Err(Error::config("checkpoint", "its critic's output scaling differs from `critic_output`"));
+            return Err(Error::mismatch("checkpoint", "its critic's output scaling differs from `critic_output`"));
         }
         if actor.bounds != *system.action_bounds() {
-            return Err(Error::config("checkpoint", "its action bounds differ from the system's"));
+            return Err(Error::mismatch("checkpoint", "its action bounds differ from the system's"));
         }
         if state.actor_opt.len() != actor.net.num_params() || state.critic_opt.len() != critic.net.num_params() {
-            return Err(Error::config("checkpoint", "its optimiser state does not match the networks"));
+            return Err(Error::mismatch("checkpoint", "its optimiser state does not match the networks"));
         }
         if state.iteration > config.stop.max_iterations {
-            return Err(Error::config(
+            return Err(Error::out_of_range(
                 "checkpoint",
                 format!("it is at iteration {}, past the budget of {}", state.iteration, config.stop.max_iterations),
             ));

@@ -84,13 +84,13 @@ impl ObjectiveSettings {
     /// Checks ranges: `0 < gamma <= 1`, `eta > 0`, a positive stride.
     pub fn validate(&self) -> Result<()> {
         if !(self.gamma > 0.0 && self.gamma <= 1.0) {
-            return Err(Error::invalid("gamma", format!("must lie in (0, 1], got {}", self.gamma)));
+            return Err(Error::out_of_range("gamma", format!("must lie in (0, 1], got {}", self.gamma)));
         }
         if !(self.eta > 0.0 && self.eta.is_finite()) {
-            return Err(Error::invalid("eta", format!("must be positive, got {}", self.eta)));
+            return Err(Error::out_of_range("eta", format!("must be positive, got {}", self.eta)));
         }
         if self.critic_states == CriticStates::Every(0) {
-            return Err(Error::invalid("critic_states", "the stride of Every must be at least 1"));
+            return Err(Error::out_of_range("critic_states", "the stride of Every must be at least 1"));
         }
         Ok(())
     }

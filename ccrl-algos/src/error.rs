@@ -1,5 +1,6 @@
 //! The error type of the trainers.
 
+use ccrl_core::error::{ConfigError, ConfigErrorKind};
 use thiserror::Error;
 
 /// What can stop a trainer.
@@ -8,14 +9,9 @@ pub enum Error {
     /// Invalid input found by the core crate.
     #[error(transparent)]
     Core(#[from] ccrl_core::Error),
-    /// A configuration value is out of range.
-    #[error("{field}: {message}")]
-    Config {
-        /// The offending field, as the experiment file names it.
-        field: String,
-        /// Why it is rejected.
-        message: String,
-    },
+    /// A setting was rejected.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
     /// Training diverged: a quantity became NaN or infinite.
     #[error("training diverged at iteration {iteration}: {quantity} is not finite")]
     Diverged {
@@ -33,9 +29,29 @@ pub enum Error {
 }
 
 impl Error {
-    /// Shorthand for [`Error::Config`].
-    pub fn config(field: impl Into<String>, message: impl Into<String>) -> Self {
-        Error::Config { field: field.into(), message: message.into() }
+    /// A setting at `field` outside its allowed range.
+    pub fn out_of_range(field: impl Into<String>, message: impl Into<String>) -> Self {
+        Self::kind(field, ConfigErrorKind::OutOfRange(message.into()))
+    }
+
+    /// A setting at `field` that disagrees with another setting, the plant
+    /// or a checkpoint.
+    pub fn mismatch(field: impl Into<String>, message: impl Into<String>) -> Self {
+        Self::kind(field, ConfigErrorKind::Mismatch(message.into()))
+    }
+
+    /// Something the setting at `field` needs is not there.
+    pub fn missing(field: impl Into<String>, message: impl Into<String>) -> Self {
+        Self::kind(field, ConfigErrorKind::Missing(message.into()))
+    }
+
+    /// The setting at `field` asks for something the method does not do.
+    pub fn unsupported(field: impl Into<String>, message: impl Into<String>) -> Self {
+        Self::kind(field, ConfigErrorKind::Unsupported(message.into()))
+    }
+
+    fn kind(field: impl Into<String>, kind: ConfigErrorKind) -> Self {
+        Error::Config(ConfigError::new(field, kind))
     }
 }
 

@@ -37,15 +37,15 @@ impl StopRule {
     /// Checks the budget and tolerance.
     pub fn validate(&self, field: &str) -> Result<()> {
         if self.max_iterations == 0 {
-            return Err(Error::config(format!("{field}.max_iterations"), "must be at least 1"));
+            return Err(Error::out_of_range(format!("{field}.max_iterations"), "must be at least 1"));
         }
         if let Some(t) = self.tolerance {
             if !(t.is_finite() && t >= 0.0) {
-                return Err(Error::config(format!("{field}.tolerance"), "must be non-negative"));
+                return Err(Error::out_of_range(format!("{field}.tolerance"), "must be non-negative"));
             }
         }
         if self.window == 0 {
-            return Err(Error::config(format!("{field}.window"), "must be at least 1"));
+            return Err(Error::out_of_range(format!("{field}.window"), "must be at least 1"));
         }
         Ok(())
     }

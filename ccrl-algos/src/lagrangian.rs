@@ -58,17 +58,23 @@ impl PiLagrangian {
     pub fn validate(&self, field: &str) -> Result<()> {
         for (name, v) in [("kp", self.kp), ("ki", self.ki)] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(Error::config(format!("{field}.{name}"), format!("must be non-negative, got {v}")));
+                return Err(Error::out_of_range(format!("{field}.{name}"), format!("must be non-negative, got {v}")));
             }
         }
         if self.ki == 0.0 {
-            return Err(Error::config(format!("{field}.ki"), "must be positive (use Fixed or Adaptive without it)"));
+            return Err(Error::out_of_range(
+                format!("{field}.ki"),
+                "must be positive (use Fixed or Adaptive without it)",
+            ));
         }
         if !(self.margin >= 0.0 && self.margin < 1.0) {
-            return Err(Error::config(format!("{field}.margin"), format!("must lie in [0, 1), got {}", self.margin)));
+            return Err(Error::out_of_range(
+                format!("{field}.margin"),
+                format!("must lie in [0, 1), got {}", self.margin),
+            ));
         }
         if !(self.max.is_finite() && self.max > 0.0) {
-            return Err(Error::config(format!("{field}.max"), format!("must be positive, got {}", self.max)));
+            return Err(Error::out_of_range(format!("{field}.max"), format!("must be positive, got {}", self.max)));
         }
         Ok(())
     }

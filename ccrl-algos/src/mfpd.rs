@@ -82,7 +82,7 @@ fn default_chunk_size() -> usize {
 impl MfpdConfig {
     /// Checks every range; errors name the field under `field`.
     pub fn validate(&self, field: &str) -> Result<()> {
-        let bad = |f: &str, m: String| Err(Error::config(format!("{field}.{f}"), m));
+        let bad = |f: &str, m: String| Err(Error::out_of_range(format!("{field}.{f}"), m));
         if !(self.delta > 0.0 && self.delta < 1.0) {
             return bad("delta", format!("must lie in (0, 1), got {}", self.delta));
         }
@@ -107,7 +107,7 @@ impl MfpdConfig {
             [("exploration_std", &self.exploration_std), ("actor_lr", &self.actor_lr), ("value_lr", &self.value_lr)]
         {
             s.validate(&format!("{field}.{f}")).map_err(|e| match e {
-                ccrl_core::Error::Invalid { what, message } => Error::config(what, message),
+                ccrl_core::Error::Config(e) => Error::Config(e),
                 other => other.into(),
             })?;
         }
@@ -388,7 +388,7 @@ impl<'a, P: Simulator> Mfpd<'a, P> {
             && state.cost_value_opt.len() == state.cost_value.num_params()
             && state.iteration <= t.config.stop.max_iterations;
         if !fits {
-            return Err(Error::config("checkpoint", "its networks or optimisers do not match the experiment"));
+            return Err(Error::mismatch("checkpoint", "its networks or optimisers do not match the experiment"));
         }
         t.state = MfpdState { actor, ..state };
         Ok(t)

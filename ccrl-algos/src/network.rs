@@ -32,7 +32,7 @@ impl NetworkConfig {
     /// Checks the widths; `field` names the setting in messages.
     pub fn validate(&self, field: &str) -> Result<()> {
         if let Some(i) = self.hidden.iter().position(|&w| w == 0) {
-            return Err(Error::config(format!("{field}.hidden[{i}]"), "hidden sizes must be at least 1"));
+            return Err(Error::out_of_range(format!("{field}.hidden[{i}]"), "hidden sizes must be at least 1"));
         }
         Ok(())
     }

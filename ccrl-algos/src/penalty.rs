@@ -33,13 +33,19 @@ impl PenaltySchedule {
     /// Checks `initial > 0`, `rate >= 1`, `max >= initial`.
     pub fn validate(&self, field: &str) -> Result<()> {
         if !(self.initial.is_finite() && self.initial > 0.0) {
-            return Err(Error::config(format!("{field}.initial"), format!("must be positive, got {}", self.initial)));
+            return Err(Error::out_of_range(
+                format!("{field}.initial"),
+                format!("must be positive, got {}", self.initial),
+            ));
         }
         if !(self.rate.is_finite() && self.rate >= 1.0) {
-            return Err(Error::config(format!("{field}.rate"), format!("must be at least 1, got {}", self.rate)));
+            return Err(Error::out_of_range(format!("{field}.rate"), format!("must be at least 1, got {}", self.rate)));
         }
         if !(self.max.is_finite() && self.max >= self.initial) {
-            return Err(Error::config(format!("{field}.max"), format!("must be at least initial, got {}", self.max)));
+            return Err(Error::out_of_range(
+                format!("{field}.max"),
+                format!("must be at least initial, got {}", self.max),
+            ));
         }
         Ok(())
     }
@@ -87,7 +93,9 @@ impl PenaltyRule {
         match self {
             PenaltyRule::Adaptive(s) => s.validate(field),
             PenaltyRule::Fixed(w) if w.is_finite() && *w >= 0.0 => Ok(()),
-            PenaltyRule::Fixed(w) => Err(Error::config(field, format!("fixed weight must be non-negative, got {w}"))),
+            PenaltyRule::Fixed(w) => {
+                Err(Error::out_of_range(field, format!("fixed weight must be non-negative, got {w}")))
+            }
             PenaltyRule::Lagrangian(pi) => pi.validate(field),
         }
     }

@@ -138,13 +138,16 @@ impl QpSettings {
     /// Checks ranges; `field` names the settings in messages.
     pub fn validate(&self, field: &str) -> crate::Result<()> {
         if self.max_iter == 0 {
-            return Err(crate::Error::config(format!("{field}.max_iter"), "must be at least 1"));
+            return Err(crate::Error::out_of_range(format!("{field}.max_iter"), "must be at least 1"));
         }
         for (name, v) in
             [("tol_gap_abs", self.tol_gap_abs), ("tol_gap_rel", self.tol_gap_rel), ("tol_feas", self.tol_feas)]
         {
             if !(v.is_finite() && v > 0.0 && v < 1.0) {
-                return Err(crate::Error::config(format!("{field}.{name}"), format!("must lie in (0, 1), got {v}")));
+                return Err(crate::Error::out_of_range(
+                    format!("{field}.{name}"),
+                    format!("must lie in (0, 1), got {v}"),
+                ));
             }
         }
         Ok(())

@@ -118,13 +118,13 @@ impl ShieldConfig {
     /// Checks ranges; `field` names the settings in messages.
     pub fn validate(&self, field: &str) -> Result<()> {
         if self.look_ahead == 0 {
-            return Err(Error::config(format!("{field}.look_ahead"), "must be at least 1"));
+            return Err(Error::out_of_range(format!("{field}.look_ahead"), "must be at least 1"));
         }
         if self.risk_steps == Some(0) {
-            return Err(Error::config(format!("{field}.risk_steps"), "must be at least 1"));
+            return Err(Error::out_of_range(format!("{field}.risk_steps"), "must be at least 1"));
         }
         if !(self.violation_penalty.is_finite() && self.violation_penalty > 0.0) {
-            return Err(Error::config(format!("{field}.violation_penalty"), "must be finite and positive"));
+            return Err(Error::out_of_range(format!("{field}.violation_penalty"), "must be finite and positive"));
         }
         self.solver.validate(&format!("{field}.solver"))
     }

@@ -108,7 +108,7 @@ impl SmpcConfig {
     pub fn validate(&self, field: &str) -> Result<()> {
         Tightening::check(self.delta, self.risk_steps, field)?;
         if !(self.gamma > 0.0 && self.gamma <= 1.0) {
-            return Err(Error::config(format!("{field}.gamma"), "must lie in (0, 1]"));
+            return Err(Error::out_of_range(format!("{field}.gamma"), "must lie in (0, 1]"));
         }
         for (name, v) in [
             ("horizon", self.horizon),
@@ -116,14 +116,14 @@ impl SmpcConfig {
             ("iterations", self.iterations),
         ] {
             if v == 0 {
-                return Err(Error::config(format!("{field}.{name}"), "must be at least 1"));
+                return Err(Error::out_of_range(format!("{field}.{name}"), "must be at least 1"));
             }
         }
         if !(self.smoothness.is_finite() && self.smoothness >= 0.0) {
-            return Err(Error::config(format!("{field}.smoothness"), "must be finite and non-negative"));
+            return Err(Error::out_of_range(format!("{field}.smoothness"), "must be finite and non-negative"));
         }
         if !(self.violation_penalty.is_finite() && self.violation_penalty > 0.0) {
-            return Err(Error::config(format!("{field}.violation_penalty"), "must be finite and positive"));
+            return Err(Error::out_of_range(format!("{field}.violation_penalty"), "must be finite and positive"));
         }
         self.solver.validate(&format!("{field}.solver"))?;
         Ok(())

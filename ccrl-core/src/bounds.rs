@@ -15,11 +15,11 @@ impl ActionBounds {
     pub fn new(low: Vec<f64>, high: Vec<f64>) -> Result<Self> {
         Error::check_dim("action bounds: high", low.len(), high.len())?;
         if low.is_empty() {
-            return Err(Error::invalid("action bounds", "at least one action is needed"));
+            return Err(Error::out_of_range("action bounds", "at least one action is needed"));
         }
         for (i, (l, h)) in low.iter().zip(&high).enumerate() {
             if !(l.is_finite() && h.is_finite() && l < h) {
-                return Err(Error::invalid(
+                return Err(Error::out_of_range(
                     format!("action bounds[{i}]"),
                     format!("need finite low < high, got ({l}, {h})"),
                 ));

@@ -131,7 +131,7 @@ pub fn simulate_sample<S: System, P: Policy>(
     Error::check_dim("policy action dimension", m, policy.action_dim())?;
     initial.validate(n)?;
     if settings.trajectories == 0 || settings.chunk_size == 0 {
-        return Err(Error::invalid("evaluation", "trajectories and chunk size must be at least 1"));
+        return Err(Error::out_of_range("evaluation", "trajectories and chunk size must be at least 1"));
     }
     let kept = std::mem::size_of::<TrajectoryOutcome>() + n * std::mem::size_of::<f64>();
     crate::memory::check_fits(

@@ -37,7 +37,7 @@ impl InitialDistribution {
         let finite = |what: &str, v: &[f64]| -> Result<()> {
             Error::check_dim(format!("initial distribution: {what}"), state_dim, v.len())?;
             if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-                return Err(Error::invalid(format!("initial distribution: {what}[{i}]"), "must be finite"));
+                return Err(Error::out_of_range(format!("initial distribution: {what}[{i}]"), "must be finite"));
             }
             Ok(())
         };
@@ -47,7 +47,7 @@ impl InitialDistribution {
                 finite("low", low)?;
                 finite("high", high)?;
                 if let Some(i) = low.iter().zip(high).position(|(l, h)| l > h) {
-                    return Err(Error::invalid(
+                    return Err(Error::out_of_range(
                         format!("initial distribution: low[{i}]"),
                         format!("must not exceed high[{i}] ({} > {})", low[i], high[i]),
                     ));
@@ -58,7 +58,7 @@ impl InitialDistribution {
                 finite("mean", mean)?;
                 finite("std", std)?;
                 if let Some(i) = std.iter().position(|s| *s < 0.0) {
-                    return Err(Error::invalid(format!("initial distribution: std[{i}]"), "must be non-negative"));
+                    return Err(Error::out_of_range(format!("initial distribution: std[{i}]"), "must be non-negative"));
                 }
                 Ok(())
             }

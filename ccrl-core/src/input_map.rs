@@ -53,10 +53,10 @@ impl InputMap {
         Error::check_dim("input map shift", dim, self.shift.len())?;
         Error::check_dim("input map scale", dim, self.scale.len())?;
         if let Some(i) = self.shift.iter().position(|v| !v.is_finite()) {
-            return Err(Error::invalid(format!("input map shift[{i}]"), "must be finite"));
+            return Err(Error::out_of_range(format!("input map shift[{i}]"), "must be finite"));
         }
         if let Some(i) = self.scale.iter().position(|v| !(v.is_finite() && *v > 0.0)) {
-            return Err(Error::invalid(format!("input map scale[{i}]"), "must be positive and finite"));
+            return Err(Error::out_of_range(format!("input map scale[{i}]"), "must be positive and finite"));
         }
         Ok(())
     }

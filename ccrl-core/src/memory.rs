@@ -29,7 +29,7 @@ pub fn check_fits(what: &str, bytes: f64, fields: &str) -> Result<()> {
     if bytes.is_finite() && bytes <= limit {
         return Ok(());
     }
-    Err(Error::invalid(
+    Err(Error::out_of_range(
         what,
         format!(
             "needs about {:.3} GiB of memory, more than the {:.3} GiB this machine can give it; lower {fields}",

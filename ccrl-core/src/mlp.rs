@@ -90,10 +90,10 @@ impl Mlp {
     /// layer with `k` inputs uniform in `(-1/sqrt(k), 1/sqrt(k))`.
     pub fn new<R: Rng + ?Sized>(sizes: &[usize], activation: Activation, rng: &mut R) -> Result<Self> {
         if sizes.len() < 2 {
-            return Err(Error::invalid("network sizes", "need at least an input and an output size"));
+            return Err(Error::out_of_range("network sizes", "need at least an input and an output size"));
         }
         if let Some(i) = sizes.iter().position(|&s| s == 0) {
-            return Err(Error::invalid(format!("network sizes[{i}]"), "layer sizes must be positive"));
+            return Err(Error::out_of_range(format!("network sizes[{i}]"), "layer sizes must be positive"));
         }
         let mut net = Self { sizes: sizes.to_vec(), activation, params: Vec::new(), input: None, output: None };
         let total = (0..net.num_layers()).map(|l| net.layer(l)).map(|l| l.inputs * l.outputs + l.outputs).sum();
@@ -177,7 +177,7 @@ impl Mlp {
     /// parameters finite.
     pub fn validate(&self) -> Result<()> {
         if self.sizes.len() < 2 || self.sizes.contains(&0) {
-            return Err(Error::invalid("network sizes", "need at least two positive sizes"));
+            return Err(Error::out_of_range("network sizes", "need at least two positive sizes"));
         }
         let expected: usize =
             (0..self.num_layers()).map(|l| self.layer(l)).map(|l| l.inputs * l.outputs + l.outputs).sum();

@@ -37,7 +37,7 @@ impl TruncatedNormal {
     pub fn new(low: f64, high: f64) -> crate::Result<Self> {
         let mass = normal_cdf(high) - normal_cdf(low);
         if low >= high || mass.is_nan() || mass < 0.01 {
-            return Err(crate::Error::invalid(
+            return Err(crate::Error::out_of_range(
                 "truncated normal",
                 format!("interval ({low}, {high}) must be non-empty and hold at least 1% of the mass"),
             ));

@@ -38,7 +38,7 @@ impl Schedule {
                 Ok(())
             } else {
                 let field = if name.is_empty() { what.to_string() } else { format!("{what}.{name}") };
-                Err(Error::invalid(field, format!("learning rate must be positive, got {x}")))
+                Err(Error::out_of_range(field, format!("learning rate must be positive, got {x}")))
             }
         };
         match *self {
@@ -47,7 +47,7 @@ impl Schedule {
                 positive("start", start)?;
                 positive("end", end)?;
                 if iterations == 0 {
-                    return Err(Error::invalid(format!("{what}.iterations"), "must be at least 1"));
+                    return Err(Error::out_of_range(format!("{what}.iterations"), "must be at least 1"));
                 }
                 Ok(())
             }

@@ -64,12 +64,12 @@ impl CarFollowing {
     /// The plant with the given parameters, validated.
     pub fn new(params: CarFollowingParams) -> Result<Self> {
         if !(params.dt.is_finite() && params.dt > 0.0) {
-            return Err(Error::invalid("car_following.dt", format!("must be positive, got {}", params.dt)));
+            return Err(Error::out_of_range("car_following.dt", format!("must be positive, got {}", params.dt)));
         }
         let bounds = ActionBounds::new(vec![params.min_accel], vec![params.max_accel])
-            .map_err(|e| Error::invalid("car_following.min_accel/max_accel", e.to_string()))?;
+            .map_err(|e| Error::out_of_range("car_following.min_accel/max_accel", e.to_string()))?;
         let noise = TruncatedNormal::new(-params.noise_bound, params.noise_bound)
-            .map_err(|e| Error::invalid("car_following.noise_bound", e.to_string()))?;
+            .map_err(|e| Error::out_of_range("car_following.noise_bound", e.to_string()))?;
         Ok(Self { params, bounds, noise })
     }
 

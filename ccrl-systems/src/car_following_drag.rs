@@ -68,18 +68,18 @@ impl CarFollowingDrag {
     pub fn new(params: CarFollowingDragParams) -> Result<Self> {
         for (what, v) in [("car_following_drag.dt", params.dt)] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(Error::invalid(what, format!("must be positive, got {v}")));
+                return Err(Error::out_of_range(what, format!("must be positive, got {v}")));
             }
         }
         for (what, v) in
             [("car_following_drag.drag", params.drag), ("car_following_drag.front_accel_std", params.front_accel_std)]
         {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(Error::invalid(what, format!("must be non-negative, got {v}")));
+                return Err(Error::out_of_range(what, format!("must be non-negative, got {v}")));
             }
         }
         let bounds = ActionBounds::new(vec![params.min_accel], vec![params.max_accel])
-            .map_err(|e| Error::invalid("car_following_drag.min_accel/max_accel", e.to_string()))?;
+            .map_err(|e| Error::out_of_range("car_following_drag.min_accel/max_accel", e.to_string()))?;
         let noise = TruncatedNormal::new(-5.0, 5.0)?;
         Ok(Self { params, bounds, noise })
     }

@@ -87,16 +87,19 @@ pub struct LinearGaussian {
 /// Flattens `rows` after checking it is `rows x cols`; `field` names it.
 fn matrix(field: &str, m: &[Vec<f64>], rows: usize, cols: Option<usize>) -> Result<(Vec<f64>, usize)> {
     if m.len() != rows {
-        return Err(Error::invalid(field, format!("expected {rows} rows, got {}", m.len())));
+        return Err(Error::out_of_range(field, format!("expected {rows} rows, got {}", m.len())));
     }
     let cols = cols.unwrap_or_else(|| m.first().map_or(0, |r| r.len()));
     let mut flat = Vec::with_capacity(rows * cols);
     for (i, row) in m.iter().enumerate() {
         if row.len() != cols {
-            return Err(Error::invalid(format!("{field}[{i}]"), format!("expected {cols} columns, got {}", row.len())));
+            return Err(Error::out_of_range(
+                format!("{field}[{i}]"),
+                format!("expected {cols} columns, got {}", row.len()),
+            ));
         }
         if let Some(j) = row.iter().position(|x| !x.is_finite()) {
-            return Err(Error::invalid(format!("{field}[{i}][{j}]"), "must be finite"));
+            return Err(Error::out_of_range(format!("{field}[{i}][{j}]"), "must be finite"));
         }
         flat.extend_from_slice(row);
     }
@@ -108,10 +111,10 @@ fn vector(field: &str, v: &[f64], len: usize, empty_is_zero: bool) -> Result<Vec
         return Ok(vec![0.0; len]);
     }
     if v.len() != len {
-        return Err(Error::invalid(field, format!("expected length {len}, got {}", v.len())));
+        return Err(Error::out_of_range(field, format!("expected length {len}, got {}", v.len())));
     }
     if let Some(j) = v.iter().position(|x| !x.is_finite()) {
-        return Err(Error::invalid(format!("{field}[{j}]"), "must be finite"));
+        return Err(Error::out_of_range(format!("{field}[{j}]"), "must be finite"));
     }
     Ok(v.to_vec())
 }
@@ -122,13 +125,13 @@ impl LinearGaussian {
     pub fn new(p: &LinearGaussianParams) -> Result<Self> {
         let n = p.a.len();
         if n == 0 {
-            return Err(Error::invalid("linear_gaussian.a", "needs at least one row"));
+            return Err(Error::out_of_range("linear_gaussian.a", "needs at least one row"));
         }
         let (a, _) = matrix("linear_gaussian.a", &p.a, n, Some(n))?;
         let (b, m) = matrix("linear_gaussian.b", &p.b, n, None)?;
         let (d, q) = matrix("linear_gaussian.d", &p.d, n, None)?;
         if m == 0 {
-            return Err(Error::invalid("linear_gaussian.b", "needs at least one column (one action)"));
+            return Err(Error::out_of_range("linear_gaussian.b", "needs at least one column (one action)"));
         }
         let reward_s = vector("linear_gaussian.reward.state", &p.reward.state, n, true)?;
         let reward_a = vector("linear_gaussian.reward.action", &p.reward.action, m, true)?;
@@ -148,17 +151,17 @@ impl LinearGaussian {
             .map(|x| x.0);
         let c = vector("linear_gaussian.constraint.c", &p.constraint.c, n, false)?;
         if !p.constraint.d.is_finite() {
-            return Err(Error::invalid("linear_gaussian.constraint.d", "must be finite"));
+            return Err(Error::out_of_range("linear_gaussian.constraint.d", "must be finite"));
         }
         let low = vector("linear_gaussian.action_low", &p.action_low, m, false)?;
         let high = vector("linear_gaussian.action_high", &p.action_high, m, false)?;
         let bounds = ActionBounds::new(low, high)
-            .map_err(|e| Error::invalid("linear_gaussian.action_low/action_high", e.to_string()))?;
+            .map_err(|e| Error::out_of_range("linear_gaussian.action_low/action_high", e.to_string()))?;
         let noise = p
             .noise_truncation
             .map(|t| {
                 TruncatedNormal::new(-t, t)
-                    .map_err(|e| Error::invalid("linear_gaussian.noise_truncation", e.to_string()))
+                    .map_err(|e| Error::out_of_range("linear_gaussian.noise_truncation", e.to_string()))
             })
             .transpose()?;
         Ok(Self { n, m, q, a, b, d, reward_s, reward_a, quad_s, quad_a, c, offset: p.constraint.d, noise, bounds })

@@ -83,17 +83,17 @@ impl Pendulum {
             ("pendulum.max_angle", params.max_angle),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(Error::invalid(what, format!("must be positive, got {v}")));
+                return Err(Error::out_of_range(what, format!("must be positive, got {v}")));
             }
         }
         if !(params.torque_cost.is_finite() && params.torque_cost >= 0.0) {
-            return Err(Error::invalid("pendulum.torque_cost", "must be non-negative"));
+            return Err(Error::out_of_range("pendulum.torque_cost", "must be non-negative"));
         }
         if !params.target_angle.is_finite() {
-            return Err(Error::invalid("pendulum.target_angle", "must be finite"));
+            return Err(Error::out_of_range("pendulum.target_angle", "must be finite"));
         }
         if !(params.noise_std.is_finite() && params.noise_std >= 0.0) {
-            return Err(Error::invalid("pendulum.noise_std", "must be non-negative"));
+            return Err(Error::out_of_range("pendulum.noise_std", "must be non-negative"));
         }
         let bounds = ActionBounds::new(vec![-params.max_torque], vec![params.max_torque])?;
         let noise = TruncatedNormal::new(-4.0, 4.0)?;

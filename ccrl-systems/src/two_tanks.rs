@@ -72,12 +72,12 @@ impl TwoTanks {
             ("two_tanks.max_level", params.max_level),
         ] {
             if !(v.is_finite() && v > 0.0) {
-                return Err(Error::invalid(what, format!("must be positive, got {v}")));
+                return Err(Error::out_of_range(what, format!("must be positive, got {v}")));
             }
         }
         for (what, v) in [("two_tanks.noise_std", params.noise_std), ("two_tanks.flow_cost", params.flow_cost)] {
             if !(v.is_finite() && v >= 0.0) {
-                return Err(Error::invalid(what, format!("must be non-negative, got {v}")));
+                return Err(Error::out_of_range(what, format!("must be non-negative, got {v}")));
             }
         }
         let bounds = ActionBounds::new(vec![0.0], vec![params.max_flow])?;

@@ -28,5 +28,5 @@ pub const CHECK_ETA: f64 = 10.0;
 
 /// The trained network a method that trains deploys.
 fn trained(actor: Option<ccrl_core::policy::Actor>) -> crate::Result<ccrl_core::policy::Actor> {
-    actor.ok_or_else(|| crate::Error::config("policy", "a trained policy is needed"))
+    actor.ok_or_else(|| crate::Error::missing("policy", "a trained policy is needed"))
 }

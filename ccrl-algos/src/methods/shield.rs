@@ -68,7 +68,7 @@ impl MethodInfo for ShieldMethod {
     }
     fn check_plant(&self, bounds: &ActionBounds, field: &str) -> Result<()> {
         match &self.config.backup {
-            Some(b) if !bounds.contains(b) => Err(Error::config(
+            Some(b) if !bounds.contains(b) => Err(Error::mismatch(
                 format!("{field}.backup"),
                 format!("{b:?} must have {} components inside the action bounds", bounds.dim()),
             )),
@@ -86,7 +86,7 @@ impl Method for ShieldMethod {
     fn check(config: ShieldMethodConfig, field: &str) -> Result<Self> {
         config.policy.validate(&format!("{field}.policy"))?;
         if config.policy.penalty != PenaltyRule::Fixed(0.0) {
-            return Err(Error::config(
+            return Err(Error::out_of_range(
                 format!("{field}.policy.penalty"),
                 "the shielded policy is trained without the constraint; use Fixed(0.0)",
             ));

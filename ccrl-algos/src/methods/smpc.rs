@@ -64,7 +64,7 @@ impl Method for SmpcMethod {
     }
 
     fn trainer<S: Plant>(&self, _: &S, _: &InitialDistribution, _: u64, _: Option<Untrained>) -> Result<Untrained> {
-        Err(Error::config("algorithm", "SMPC does not train: nothing to resume"))
+        Err(Error::unsupported("algorithm", "SMPC does not train: nothing to resume"))
     }
 
     fn controller<S: Plant>(&self, system: &S, _: &InitialDistribution, _: Option<Actor>) -> Result<Smpc<S>> {

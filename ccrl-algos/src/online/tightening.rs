@@ -29,7 +29,7 @@ impl Tightening {
     pub fn new(delta: f64, risk_steps: Option<usize>, episode_steps: usize, field: &str) -> Result<Self> {
         Self::check(delta, risk_steps, field)?;
         if episode_steps == 0 {
-            return Err(Error::config(format!("{field}.horizon"), "the episode length must be at least 1"));
+            return Err(Error::out_of_range(format!("{field}.horizon"), "the episode length must be at least 1"));
         }
         let risk_steps = risk_steps.unwrap_or(episode_steps);
         Ok(Self { risk_steps, z: normal_quantile(1.0 - delta / risk_steps as f64) })
@@ -38,10 +38,10 @@ impl Tightening {
     /// Checks that `delta` lies in (0, 1) and `risk_steps` is at least 1.
     pub fn check(delta: f64, risk_steps: Option<usize>, field: &str) -> Result<()> {
         if !(delta > 0.0 && delta < 1.0) {
-            return Err(Error::config(format!("{field}.delta"), "must lie in (0, 1)"));
+            return Err(Error::out_of_range(format!("{field}.delta"), "must lie in (0, 1)"));
         }
         if risk_steps == Some(0) {
-            return Err(Error::config(format!("{field}.risk_steps"), "must be at least 1"));
+            return Err(Error::out_of_range(format!("{field}.risk_steps"), "must be at least 1"));
         }
         Ok(())
     }

@@ -103,7 +103,7 @@ pub fn check_inputs<S: System, P: Policy>(
     settings.validate()?;
     let per_trajectory = settings.horizon.saturating_mul(system.noise_dim().max(1));
     if per_trajectory > MAX_NOISE_VALUES {
-        return Err(crate::Error::invalid(
+        return Err(crate::Error::out_of_range(
             "certify.horizon",
             format!(
                 "{} steps of {} noise values exceed {MAX_NOISE_VALUES} values per trajectory",

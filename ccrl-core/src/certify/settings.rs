@@ -34,17 +34,20 @@ impl CertifySettings {
     /// Checks every field.
     pub fn validate(&self) -> Result<()> {
         if self.horizon == 0 {
-            return Err(Error::invalid("certify.horizon", "must be at least 1"));
+            return Err(Error::out_of_range("certify.horizon", "must be at least 1"));
         }
         if !(self.confidence > 0.5 && self.confidence < 1.0) {
-            return Err(Error::invalid("certify.confidence", format!("must lie in (0.5, 1), got {}", self.confidence)));
+            return Err(Error::out_of_range(
+                "certify.confidence",
+                format!("must lie in (0.5, 1), got {}", self.confidence),
+            ));
         }
         match self.stop {
             StopRule::RelativeError(e) if !(e > 0.0 && e.is_finite()) => {
-                Err(Error::invalid("certify.relative_error", format!("must be positive, got {e}")))
+                Err(Error::out_of_range("certify.relative_error", format!("must be positive, got {e}")))
             }
-            StopRule::Samples(0) => Err(Error::invalid("certify.samples", "must be at least 1")),
-            _ if self.budget_steps == 0 => Err(Error::invalid("certify.budget_steps", "must be at least 1")),
+            StopRule::Samples(0) => Err(Error::out_of_range("certify.samples", "must be at least 1")),
+            _ if self.budget_steps == 0 => Err(Error::out_of_range("certify.budget_steps", "must be at least 1")),
             _ => Ok(()),
         }
     }

@@ -66,7 +66,9 @@ pub fn estimate<S: System, P: Policy>(
 ) -> Result<FailureEstimate> {
     check_inputs(system, policy, initial, settings)?;
     if particles < 2 {
-        return Err(crate::Error::invalid("splitting.particles", format!("must be at least 2, got {particles}")).into());
+        return Err(
+            crate::Error::out_of_range("splitting.particles", format!("must be at least 2, got {particles}")).into()
+        );
     }
     let wanted = match settings.stop {
         StopRule::Samples(k) => k,

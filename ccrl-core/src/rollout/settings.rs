@@ -26,7 +26,7 @@ impl RolloutSettings {
             [("trajectories", self.trajectories), ("horizon", self.horizon), ("chunk_size", self.chunk_size)]
         {
             if v == 0 {
-                return Err(Error::invalid(what, "must be at least 1"));
+                return Err(Error::out_of_range(what, "must be at least 1"));
             }
         }
         Ok(())

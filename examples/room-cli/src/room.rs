@@ -58,12 +58,12 @@ impl Plant for Room {
     fn from_params(p: &RoomParams) -> Result<Self> {
         for (field, v) in [("dt", p.dt), ("loss", p.loss), ("gain", p.gain)] {
             if !(v > 0.0 && v.is_finite()) {
-                return Err(Error::invalid(format!("room.{field}"), format!("must be positive, got {v}")));
+                return Err(Error::out_of_range(format!("room.{field}"), format!("must be positive, got {v}")));
             }
         }
         for (field, v) in [("noise_room", p.noise_room), ("noise_out", p.noise_out)] {
             if !(v >= 0.0 && v.is_finite()) {
-                return Err(Error::invalid(format!("room.{field}"), format!("must be at least 0, got {v}")));
+                return Err(Error::out_of_range(format!("room.{field}"), format!("must be at least 0, got {v}")));
             }
         }
         let bounds = ActionBounds::new(vec![0.0], vec![1.0])?;
