@@ -24,6 +24,7 @@
 //! - [`smpc`]: stochastic-tube model predictive control;
 //! - [`shield`]: a policy's action projected onto the actions a backup
 //!   controller can keep safe;
+//! - [`condensed`]: SMPC's QP condensed into its actions (active-set route);
 //! - [`online`]: the base both stand on: the one tightening rule, the row
 //!   builder, the soft QP, the shared state, counters and batching;
 //! - [`qp`] (Clarabel), [`tube`] and [`reward_model`]: the QPs, the
@@ -33,6 +34,7 @@ pub mod ccac;
 pub mod ccac_objective;
 pub mod ccac_pi;
 pub mod ccac_rollout;
+pub mod condensed;
 pub mod controller_stats;
 pub mod error;
 pub mod executor;

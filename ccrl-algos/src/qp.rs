@@ -88,10 +88,33 @@ impl SparsePattern {
     }
 }
 
-/// Interior-point settings of [`Qp`].
+/// Which solver an online controller's QP goes to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum QpMethod {
+    /// Clarabel's interior point on the sparse soft QP: the reference, and
+    /// the default (the shipped results were made with it).
+    #[default]
+    Clarabel,
+    /// A dense active-set method (Goldfarb–Idnani) on the QP condensed into
+    /// the actions ([`crate::online::active_set`]), exact up to rounding;
+    /// steps it cannot settle (no action meets every tightened row) go to
+    /// Clarabel with the settings below. Recommended for speed.
+    ActiveSet,
+}
+
+impl QpMethod {
+    fn is_clarabel(&self) -> bool {
+        *self == QpMethod::Clarabel
+    }
+}
+
+/// Solver settings of an online QP: the method, and Clarabel's settings.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct QpSettings {
+    /// The solver; see [`QpMethod`].
+    #[serde(skip_serializing_if = "QpMethod::is_clarabel")]
+    pub method: QpMethod,
     /// Iteration limit of one solve.
     pub max_iter: u32,
     /// Absolute duality-gap tolerance.
@@ -111,6 +134,7 @@ pub struct QpSettings {
 impl Default for QpSettings {
     fn default() -> Self {
         Self {
+            method: QpMethod::Clarabel,
             max_iter: 60,
             tol_gap_abs: 1e-7,
             tol_gap_rel: 1e-7,
@@ -126,6 +150,7 @@ impl QpSettings {
     /// exact optimum.
     pub fn tight() -> Self {
         Self {
+            method: QpMethod::Clarabel,
             max_iter: 200,
             tol_gap_abs: 1e-11,
             tol_gap_rel: 1e-11,

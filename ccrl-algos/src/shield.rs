@@ -26,9 +26,10 @@
 //! need them are counted, as are steps the solver fails on (the backup's
 //! action is applied then).
 
+use crate::online::active_set::ActiveSetQp;
 use crate::online::batch::{gather, RowBuffers};
 use crate::online::{Layout, OnlineController, OnlineCore, RowWriter, SoftQp, StepReport, Tightening};
-use crate::qp::{QpSettings, QpStatus};
+use crate::qp::{QpMethod, QpSettings, QpStatus};
 use crate::tube::Tube;
 use crate::{Error, Result};
 use ccrl_core::policy::Policy;
@@ -104,7 +105,8 @@ pub struct ShieldConfig {
     pub risk_steps: Option<usize>,
     /// Weight of the exact L1 penalty on violated tightened constraints.
     pub violation_penalty: f64,
-    /// Interior-point settings.
+    /// Solver settings: the method (Clarabel by default, or the active-set
+    /// route) and Clarabel's tolerances.
     pub solver: QpSettings,
 }
 
@@ -153,6 +155,10 @@ pub struct ShieldScratch<T> {
 #[derive(Debug)]
 struct StepBuffers {
     qp: SoftQp,
+    /// The projection in the action alone, with `solver.method: ActiveSet`.
+    dense: Option<ActiveSetQp>,
+    /// Its active set (each projection starts cold).
+    warm: Vec<usize>,
     tube: Tube,
     /// `∇h(x̄_{i+1}) S_{i+1}`, the tightened rows' coefficients of the
     /// action, `H_s x m` row-major.
@@ -210,8 +216,15 @@ impl<S: System, P: Policy, B: Backup> Shield<S, P, B> {
         let qp = SoftQp::new(self.layout(), self.tightening(), self.config.solver.clone(), |w| {
             self.write(&tube, &gains, &zero, w)
         });
+        let dense = (self.config.solver.method == QpMethod::ActiveSet).then(|| {
+            let mut d = ActiveSetQp::new(m, m);
+            (0..m).for_each(|k| d.hessian[k * m + k] = 2.0);
+            d
+        });
         let step = StepBuffers {
             qp,
+            dense,
+            warm: Vec::new(),
             tube,
             gains,
             sens: vec![0.0; n * m],
@@ -236,35 +249,65 @@ impl<S: System, P: Policy, B: Backup> Shield<S, P, B> {
     fn project_with(&self, s: &[f64], proposal: &[f64], a: &mut [f64], step: &mut StepBuffers) -> StepReport {
         self.propagate(s, proposal, step);
         self.sensitivities(step);
-        let StepBuffers { qp, tube, gains, .. } = step;
-        if let Some(report) = self.shortcut(tube, gains, proposal) {
+        if let Some(report) = self.shortcut(&step.tube, &step.gains, proposal) {
             a.copy_from_slice(proposal);
             self.core.record(&report);
             return report;
         }
-        qp.fill(|w| self.write(tube, gains, proposal, w));
+        let mut report = self.solve_projection(s, proposal, a, step);
+        report.corrected = a.iter().zip(proposal).any(|(x, p)| (x - p).abs() > CORRECTION_TOLERANCE);
+        self.core.record(&report);
+        report
+    }
+
+    /// The projection's QP, by the active-set route if chosen and able,
+    /// else by Clarabel; the backup's action if the solver fails.
+    fn solve_projection(&self, s: &[f64], proposal: &[f64], a: &mut [f64], step: &mut StepBuffers) -> StepReport {
         let bounds = self.core.system().action_bounds();
+        let clamp = |a: &mut [f64], x: &[f64]| {
+            for (k, (ak, &x)) in a.iter_mut().zip(x).enumerate() {
+                *ak = x.clamp(bounds.low()[k], bounds.high()[k]);
+            }
+        };
         let mut report = StepReport::default();
+        if let Some(softened) = self.dense_projection(step, proposal) {
+            clamp(a, step.dense.as_ref().map_or(&[][..], |d| d.solution()));
+            report.softened = softened;
+            return report;
+        }
+        let StepBuffers { qp, tube, gains, .. } = step;
+        qp.fill(|w| self.write(tube, gains, proposal, w));
         match qp.solve() {
             QpStatus::Solved => {
-                let m = bounds.dim();
-                for (k, (ak, &x)) in a.iter_mut().zip(&qp.solution()[..m]).enumerate() {
-                    *ak = x.clamp(bounds.low()[k], bounds.high()[k]);
-                }
+                clamp(a, &qp.solution()[..bounds.dim()]);
                 report.softened = qp.softened();
             }
             QpStatus::Failed => {
                 self.backup.act(s, a);
-                for (x, (lo, hi)) in a.iter_mut().zip(bounds.low().iter().zip(bounds.high())) {
-                    *x = x.clamp(*lo, *hi);
-                }
+                let backup = a.to_vec();
+                clamp(a, &backup);
                 report.failed = true;
             }
         }
         report.iterations = qp.iterations();
-        report.corrected = a.iter().zip(proposal).any(|(x, p)| (x - p).abs() > CORRECTION_TOLERANCE);
-        self.core.record(&report);
         report
+    }
+
+    /// The projection by the active-set route; `None` without it or when
+    /// Clarabel must decide.
+    fn dense_projection(&self, step: &mut StepBuffers, proposal: &[f64]) -> Option<bool> {
+        let StepBuffers { dense, tube, gains, warm, .. } = step;
+        let dense = dense.as_mut()?;
+        let (m, z) = (proposal.len(), self.tightening());
+        for (l, &p) in dense.linear.iter_mut().zip(proposal) {
+            *l = -2.0 * p;
+        }
+        dense.clear_rows();
+        for i in 0..self.config.look_ahead {
+            dense.tightened(tube.h[i], z * tube.sigma[i], &gains[i * m..(i + 1) * m], &tube.actions[..m]);
+        }
+        warm.clear();
+        dense.solve(self.core.system().action_bounds(), self.config.violation_penalty, 0.0, proposal, warm, 0)
     }
 
     /// The nominal trajectory: the clipped proposal, then the backup, with

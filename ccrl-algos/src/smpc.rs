@@ -30,9 +30,10 @@
 //! counters come from [`crate::online`]; this module writes the reward
 //! model and the dynamics.
 
+use crate::condensed::{Condensed, Dims, StageModel};
 use crate::online::batch::RowBuffers;
 use crate::online::{Layout, OnlineController, OnlineCore, RowWriter, SoftQp, StepReport, Tightening};
-use crate::qp::{QpSettings, QpStatus};
+use crate::qp::{QpMethod, QpSettings, QpStatus};
 use crate::reward_model::{make_psd, RewardModel};
 use crate::tube::Tube;
 use crate::{Error, Result};
@@ -69,7 +70,8 @@ pub struct SmpcConfig {
     /// Sequential-QP iterations per step (1 is exact for linear plants).
     #[serde(default = "default_iterations")]
     pub iterations: usize,
-    /// Interior-point settings.
+    /// Solver settings: the method (Clarabel by default, or the active-set
+    /// route) and Clarabel's tolerances.
     #[serde(default)]
     pub solver: QpSettings,
 }
@@ -159,7 +161,11 @@ struct StepBuffers {
     tube: Tube,
     model: RewardModel,
     stages: Stages,
+    /// The condensed QP, with `solver.method: ActiveSet`.
+    condensed: Option<Condensed>,
     plans: Vec<Vec<f64>>,
+    /// The active set of each episode's last active-set solve.
+    warm: Vec<Vec<usize>>,
     fresh: Vec<bool>,
 }
 
@@ -171,6 +177,8 @@ struct Stages {
     curvature: Vec<f64>,
     /// `k` linear coefficients per stage.
     linear: Vec<f64>,
+    /// `k` entries of the gradient at the tube per stage.
+    gradient: Vec<f64>,
 }
 
 impl<S: System> OnlineController for Smpc<S> {
@@ -208,12 +216,14 @@ impl<S: System> Smpc<S> {
         let (n, m, h) = self.dims();
         let k = n + m;
         let tube = self.core.tube(h);
-        let stages = Stages { curvature: vec![0.0; h * k * k], linear: vec![0.0; h * k] };
+        let stages = Stages { curvature: vec![0.0; h * k * k], linear: vec![0.0; h * k], gradient: vec![0.0; h * k] };
         let qp = SoftQp::new(self.layout(), self.tightening(), self.config.solver.clone(), |w| {
             self.write(&tube, &stages, w)
         });
         let model = RewardModel::new(self.core.system());
-        let step = StepBuffers { qp, tube, model, stages, plans: Vec::new(), fresh: Vec::new() };
+        let condensed = (self.config.solver.method == QpMethod::ActiveSet).then(|| Condensed::new(Dims { n, m, h }));
+        let step =
+            StepBuffers { qp, tube, model, stages, condensed, plans: Vec::new(), warm: Vec::new(), fresh: Vec::new() };
         let mut scratch = SmpcScratch { rows: RowBuffers::new(n, m), step };
         self.start(&mut scratch, capacity);
         scratch
@@ -236,6 +246,7 @@ impl<S: System> Smpc<S> {
     fn grow(&self, step: &mut StepBuffers, rows: usize) {
         let len = self.config.prediction_horizon * self.core.system().action_dim();
         step.plans.resize_with(rows, || vec![0.0; len]);
+        step.warm.resize_with(rows, Vec::new);
         step.fresh.resize(rows, true);
     }
 
@@ -251,26 +262,66 @@ impl<S: System> Smpc<S> {
             self.grow(step, slot + 1);
         }
         let mut plan = std::mem::take(&mut step.plans[slot]);
-        self.shift(&mut plan, std::mem::replace(&mut step.fresh[slot], false));
+        let mut warm = std::mem::take(&mut step.warm[slot]);
+        let fresh = std::mem::replace(&mut step.fresh[slot], false);
+        self.shift(&mut plan, fresh);
+        if fresh {
+            warm.clear();
+        }
         let mut report = StepReport::default();
-        for _ in 0..self.config.iterations {
+        for it in 0..self.config.iterations {
             step.tube.propagate(self.core.system(), s, |i, _x, u, _k| u.copy_from_slice(&plan[i * m..(i + 1) * m]));
             self.model_stages(step);
-            let StepBuffers { qp, tube, stages, .. } = step;
-            qp.fill(|w| self.write(tube, stages, w));
-            let status = qp.solve();
-            report.iterations = qp.iterations();
-            if status == QpStatus::Failed {
-                report.failed = true;
+            let hot = (&mut warm, usize::from(it == 0 && !fresh));
+            if !self.solve(step, &mut plan, hot, &mut report) {
                 break;
             }
-            self.clamp_plan(&qp.solution()[..plan.len()], &mut plan);
-            report.softened = qp.softened();
         }
         a.copy_from_slice(&plan[..m]);
         step.plans[slot] = plan;
+        step.warm[slot] = warm;
         self.core.record(&report);
         report
+    }
+
+    /// Solves this step's QP into `plan`; false if the solver failed.
+    /// `hot` is the episode's last active set and the stages to shift it
+    /// by (the active-set route's hot start).
+    fn solve(
+        &self,
+        step: &mut StepBuffers,
+        plan: &mut [f64],
+        hot: (&mut Vec<usize>, usize),
+        report: &mut StepReport,
+    ) -> bool {
+        let StepBuffers { qp, tube, stages, condensed, .. } = step;
+        if let Some(dense) = condensed {
+            let model = StageModel {
+                curvature: &stages.curvature,
+                gradient: &stages.gradient,
+                smoothness: self.config.smoothness,
+            };
+            dense.build(tube, &model, self.tightening());
+            let (bounds, prox) = (self.core.system().action_bounds(), dense.qp.prox_weight());
+            let start = &tube.actions[..plan.len()];
+            let settled = dense.qp.solve(bounds, self.config.violation_penalty, prox, start, hot.0, hot.1);
+            if let Some(softened) = settled {
+                report.iterations = dense.qp.iterations();
+                self.clamp_plan(dense.qp.solution(), plan);
+                report.softened = softened;
+                return true;
+            }
+        }
+        qp.fill(|w| self.write(tube, stages, w));
+        let status = qp.solve();
+        report.iterations = qp.iterations();
+        if status == QpStatus::Failed {
+            report.failed = true;
+            return false;
+        }
+        self.clamp_plan(&qp.solution()[..plan.len()], plan);
+        report.softened = qp.softened();
+        true
     }
 
     /// The linearisation point of this step: a neutral plan for a fresh
@@ -321,6 +372,9 @@ impl<S: System> Smpc<S> {
                 *d = -discount * v;
             }
             make_psd(curvature, k);
+            for r in 0..k {
+                stages.gradient[i * k + r] = -discount * model.gradient[r];
+            }
             let first = if i == 0 { n } else { 0 };
             for r in first..k {
                 // Minimise -r: q = -g - Q w̄ (the state part of w̄ at stage 0

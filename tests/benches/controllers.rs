@@ -1,8 +1,10 @@
 //! One control step of the online controllers on car-following: SMPC at
 //! H = 80 and H = 20, the shield's projection, and the learned policy it
 //! wraps, each over states from one closed-loop trajectory (so warm starts
-//! are as in use).
+//! are as in use). SMPC and the shield run with Clarabel (`_clarabel`,
+//! the default) and with the active-set route (`_active_set`), alternately.
 
+use ccrl_algos::qp::{QpMethod, QpSettings};
 use ccrl_algos::shield::{ConstantBackup, Shield, ShieldConfig};
 use ccrl_algos::smpc::{Smpc, SmpcConfig};
 use ccrl_core::activation::Activation;
@@ -50,11 +52,15 @@ fn bench_policy<P: Policy>(c: &mut Criterion, name: &str, plant: &CarFollowing, 
 
 fn controllers(c: &mut Criterion) {
     let plant = CarFollowing::paper();
+    let methods = [(QpMethod::Clarabel, "clarabel"), (QpMethod::ActiveSet, "active_set")];
     for h in [80, 20] {
-        let mut config = SmpcConfig::new(0.1, 80, 0.98);
-        config.prediction_horizon = h;
-        let smpc = Smpc::new(plant.clone(), config).unwrap();
-        bench_policy(c, &format!("smpc_step_h{h}"), &plant, &smpc);
+        for (method, label) in methods {
+            let mut config = SmpcConfig::new(0.1, 80, 0.98);
+            config.prediction_horizon = h;
+            config.solver = QpSettings { method, ..QpSettings::default() };
+            let smpc = Smpc::new(plant.clone(), config).unwrap();
+            bench_policy(c, &format!("smpc_step_h{h}_{label}"), &plant, &smpc);
+        }
     }
     let mut rng = stream(0, Purpose::Init, 0, 0);
     let actor =
@@ -62,9 +68,56 @@ fn controllers(c: &mut Criterion) {
             .unwrap();
     bench_policy(c, "policy_step_2x64", &plant, &actor);
     let backup = ConstantBackup::most_reducing_bound(&plant, &[5.0, 6.0, 6.0], 20);
-    let shield = Shield::new(plant.clone(), actor, backup, 0.1, 80, ShieldConfig::default()).unwrap();
-    bench_policy(c, "shield_step_h20", &plant, &shield);
+    for (method, label) in methods {
+        let config = ShieldConfig { solver: QpSettings { method, ..QpSettings::default() }, ..ShieldConfig::default() };
+        let shield = Shield::new(plant.clone(), actor.clone(), backup.clone(), 0.1, 80, config).unwrap();
+        bench_policy(c, &format!("shield_step_h20_{label}"), &plant, &shield);
+    }
 }
 
-criterion_group!(benches, controllers);
+/// The shield's QP path alone: projections of full-throttle proposals at
+/// states closing in on the front car (a grid) where the shield corrects
+/// them without relaxing a constraint.
+fn shield_qp_path(c: &mut Criterion) {
+    let plant = CarFollowing::paper();
+    let backup = ConstantBackup::most_reducing_bound(&plant, &[5.0, 6.0, 6.0], 20);
+    let mut rng = stream(0, Purpose::Init, 0, 0);
+    let actor =
+        Actor::new(Mlp::new(&[3, 64, 64, 1], Activation::Relu, &mut rng).unwrap(), plant.action_bounds().clone())
+            .unwrap();
+    let mut states = Vec::new();
+    for i in 0..5 {
+        for j in 0..5 {
+            for k in 0..10 {
+                states.push([5.0 + i as f64, 2.0 + j as f64, 2.5 + k as f64]);
+            }
+        }
+    }
+    for (method, label) in [(QpMethod::Clarabel, "clarabel"), (QpMethod::ActiveSet, "active_set")] {
+        let config = ShieldConfig { solver: QpSettings { method, ..QpSettings::default() }, ..ShieldConfig::default() };
+        let shield = Shield::new(plant.clone(), actor.clone(), backup.clone(), 0.1, 80, config).unwrap();
+        let mut scratch = shield.new_scratch(1);
+        let (proposal, mut a) = ([3.0], [0.0]);
+        let corrected: Vec<[f64; 3]> = states
+            .iter()
+            .copied()
+            .filter(|s| {
+                let r = shield.project(s, &proposal, &mut a, &mut scratch);
+                r.corrected && !r.softened
+            })
+            .collect();
+        eprintln!("{} corrected states for the shield's QP path", corrected.len());
+        assert!(!corrected.is_empty(), "no corrected state to time");
+        let mut k = 0;
+        c.bench_function(&format!("shield_qp_path_{label}"), |b| {
+            b.iter(|| {
+                shield.project(black_box(&corrected[k % corrected.len()]), &proposal, &mut a, &mut scratch);
+                k += 1;
+                black_box(a[0])
+            })
+        });
+    }
+}
+
+criterion_group!(benches, controllers, shield_qp_path);
 criterion_main!(benches);

@@ -3,7 +3,7 @@
 //! check, infeasible starts, and action bounds under arbitrary inputs.
 
 use ccrl_algos::online::OnlineController;
-use ccrl_algos::qp::QpSettings;
+use ccrl_algos::qp::{QpMethod, QpSettings};
 use ccrl_algos::shield::{ConstantBackup, Shield, ShieldConfig};
 use ccrl_algos::smpc::{Smpc, SmpcConfig};
 use ccrl_algos::tube::Tube;
@@ -286,4 +286,105 @@ fn online_controllers_are_deterministic_across_thread_counts() {
     assert_eq!(one, two);
     // Sanity: the outcomes are not all the same (the check has teeth).
     assert!(one.0.iter().any(|o| o.discounted_return != one.0[0].discounted_return));
+}
+
+/// Solver settings `method` with Clarabel at 1e-14: the reference. (The
+/// QPs are nearly flat along some plans, the reward being linear, so even
+/// `QpSettings::tight()` leaves first actions a few 1e-6 from the optimum.)
+fn reference_settings(method: QpMethod) -> QpSettings {
+    QpSettings { method, tol_gap_abs: 1e-14, tol_gap_rel: 1e-14, tol_feas: 1e-14, max_iter: 500, ..QpSettings::tight() }
+}
+
+/// SMPC with `method` and reference tolerances at prediction horizon `h`.
+fn smpc_with(method: QpMethod, h: usize) -> Smpc<CarFollowing> {
+    let mut config = SmpcConfig::new(0.1, 80, 0.98);
+    config.prediction_horizon = h;
+    config.solver = reference_settings(method);
+    Smpc::new(CarFollowing::paper(), config).unwrap()
+}
+
+/// The active-set route gives Clarabel's actions (reference tolerances)
+/// within 1e-6 on random states whose tightened rows can all hold.
+#[test]
+fn active_set_smpc_agrees_with_clarabel() {
+    for h in [20, 80] {
+        let (fast, reference) = (smpc_with(QpMethod::ActiveSet, h), smpc_with(QpMethod::Clarabel, h));
+        let (mut sf, mut sr) = (fast.new_scratch(1), reference.new_scratch(1));
+        let mut rng = stream(21, Purpose::Other, 0, 0);
+        let (mut a, mut b, mut compared, mut worst) = ([0.0], [0.0], 0, 0.0f64);
+        for _ in 0..60 {
+            use rand::RngExt;
+            let s = [rng.random_range(2.0..9.0), rng.random_range(2.0..9.0), rng.random_range(4.0..15.0)];
+            fast.start(&mut sf, 1);
+            reference.start(&mut sr, 1);
+            let rf = fast.act(&s, &mut a, &mut sf, 0);
+            let rr = reference.act(&s, &mut b, &mut sr, 0);
+            assert!(!rf.failed && !rr.failed, "{s:?}: {rf:?} {rr:?}");
+            if !rr.softened {
+                compared += 1;
+                worst = worst.max((a[0] - b[0]).abs());
+                assert!((a[0] - b[0]).abs() < 1e-6, "H = {h}, state {s:?}: {} vs Clarabel {}", a[0], b[0]);
+            }
+        }
+        eprintln!("H = {h}: {compared} feasible states, largest action difference {worst:.1e}");
+        assert!(compared >= 20, "only {compared} feasible states at H = {h}");
+    }
+}
+
+/// The same for the shield's projection, with proposals that it corrects.
+#[test]
+fn active_set_shield_agrees_with_clarabel() {
+    let plant = CarFollowing::paper();
+    let backup = ConstantBackup::most_reducing_bound(&plant, &[5.0, 6.0, 6.0], 20);
+    let make = |method| {
+        let config = ShieldConfig { solver: reference_settings(method), ..ShieldConfig::default() };
+        Shield::new(plant.clone(), Constant(0.0), backup.clone(), 0.1, 80, config).unwrap()
+    };
+    let (fast, reference) = (make(QpMethod::ActiveSet), make(QpMethod::Clarabel));
+    let (mut sf, mut sr) = (fast.new_scratch(1), reference.new_scratch(1));
+    let mut rng = stream(22, Purpose::Other, 0, 0);
+    let (mut a, mut b, mut compared, mut worst) = ([0.0], [0.0], 0, 0.0f64);
+    for _ in 0..1500 {
+        use rand::RngExt;
+        // Closing in on the front car with a high proposal: mostly corrected.
+        let s = [rng.random_range(5.0..9.0), rng.random_range(2.0..6.0), rng.random_range(2.5..12.0)];
+        let p = [rng.random_range(0.0..3.0)];
+        let rf = fast.project(&s, &p, &mut a, &mut sf);
+        let rr = reference.project(&s, &p, &mut b, &mut sr);
+        if !rr.softened && !rr.failed {
+            compared += u32::from(rr.corrected);
+            worst = worst.max((a[0] - b[0]).abs());
+            assert!((a[0] - b[0]).abs() < 1e-6, "state {s:?}, proposal {p:?}: {} vs Clarabel {}", a[0], b[0]);
+            assert_eq!(rf.corrected, rr.corrected);
+        }
+    }
+    eprintln!("{compared} corrected feasible projections compared, largest action difference {worst:.1e}");
+    assert!(compared >= 20, "only {compared} corrected feasible projections");
+}
+
+/// Along closed-loop trajectories (so the active-set route starts hot from
+/// the last step's active set) the actions agree with Clarabel's too, at
+/// every step where no constraint needs its slack.
+#[test]
+fn hot_started_active_set_smpc_agrees_along_a_trajectory() {
+    for h in [20, 80] {
+        let (fast, reference) = (smpc_with(QpMethod::ActiveSet, h), smpc_with(QpMethod::Clarabel, h));
+        let (mut sf, mut sr) = (fast.new_scratch(1), reference.new_scratch(1));
+        let (mut a, mut b, mut xi, mut next) = ([0.0], [0.0], [0.0], [0.0; 3]);
+        let mut s = [5.0, 6.0, 6.0];
+        let mut rng = stream(9, Purpose::Other, 0, 0);
+        let mut compared = 0;
+        for _ in 0..40 {
+            fast.act(&s, &mut a, &mut sf, 0);
+            let report = reference.act(&s, &mut b, &mut sr, 0);
+            if !report.softened {
+                compared += 1;
+                assert!((a[0] - b[0]).abs() < 1e-6, "H = {h}, state {s:?}: {} vs Clarabel {}", a[0], b[0]);
+            }
+            reference.system().sample_noise(&mut rng, &mut xi);
+            reference.system().step(&s[..], &b[..], &xi[..], &mut next[..]);
+            s = next;
+        }
+        assert!(compared >= 10, "only {compared} steps compared at H = {h}");
+    }
 }

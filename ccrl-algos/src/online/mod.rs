@@ -16,15 +16,21 @@
 //!   solution relaxed a tightened row;
 //! - [`controller`]: the plant, the tightening, the noise covariance and the
 //!   step counters, with the accessors ([`OnlineController`]);
-//! - [`batch`]: gathering and scattering the rows of a batch.
+//! - [`batch`]: gathering and scattering the rows of a batch;
+//! - [`dense_qp`] and [`active_set`]: the faster route, a dense
+//!   Goldfarb–Idnani solve of the QP in its decisions alone, exact when no
+//!   tightened row needs its slack, with Clarabel as the fallback
+//!   (`solver: (method: ActiveSet)`).
 //!
 //! A controller on top of it writes one function that walks its QP with a
 //! [`RowWriter`], one that builds the tube data the walk reads, and its
 //! [`ccrl_core::policy::Policy`] impl; `docs/architecture.md` ("Adding
 //! things") says how.
 
+pub mod active_set;
 pub mod batch;
 pub mod controller;
+pub mod dense_qp;
 pub mod layout;
 pub mod rows;
 pub mod soft_qp;

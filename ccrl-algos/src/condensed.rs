@@ -1,0 +1,214 @@
+//! SMPC's QP condensed into its actions, for the active-set route
+//! ([`crate::online::active_set`]).
+//!
+//! Along the tube the predicted states are affine in the actions:
+//! `x_i = x̄_i + Σ_{j<i} Γ_{i,j} (u_j - ū_j)` with `Γ_{i+1,i} = B_i` and
+//! `Γ_{i+1,j} = A_i Γ_{i,j}`. Substituting them leaves a dense QP in the
+//! `H m` actions. Its Hessian uses `S_i = C^xx_i + A_iᵀ S_{i+1} A_i`
+//! (`S_H = 0`): block `(j, l)`, `j <= l`, is
+//! `Γ_{l+1,j}ᵀ S_{l+1} B_l + Γ_{l,j}ᵀ C^xu_l [j < l] + C^uu_l [j = l]`, and
+//! its gradient at the plan is `ĝ^u_l + B_lᵀ λ_{l+1}` with
+//! `λ_l = ĝ^x_l + A_lᵀ λ_{l+1}`: `O(H² n m + H n³)` in all.
+
+use crate::online::active_set::ActiveSetQp;
+use crate::tube::Tube;
+
+/// Sizes of the condensed problem.
+#[derive(Debug, Clone, Copy)]
+pub struct Dims {
+    /// State dimension `n`.
+    pub n: usize,
+    /// Action dimension `m`.
+    pub m: usize,
+    /// Prediction horizon `H`.
+    pub h: usize,
+}
+
+/// The stage model the condensing reads: per stage `w_i = (x_i, u_i)`, the
+/// curvature `C_i` (`k x k`, `k = n + m`) and the gradient `ĝ_i` of the
+/// minimised objective at the tube.
+#[derive(Debug, Clone, Copy)]
+pub struct StageModel<'a> {
+    /// `C_i`, row-major, stage after stage.
+    pub curvature: &'a [f64],
+    /// `ĝ_i`, stage after stage.
+    pub gradient: &'a [f64],
+    /// Weight `ρ` of `Σ_i |u_i - u_{i-1}|²`.
+    pub smoothness: f64,
+}
+
+/// Buffers of the condensing and the dense QP.
+#[derive(Debug, Clone)]
+pub struct Condensed {
+    dims: Dims,
+    gamma: Vec<f64>,
+    s: Vec<f64>,
+    s_next: Vec<f64>,
+    sb: Vec<f64>,
+    lambda: Vec<f64>,
+    lambda_next: Vec<f64>,
+    tmp: Vec<f64>,
+    row: Vec<f64>,
+    /// The dense QP in the actions.
+    pub qp: ActiveSetQp,
+}
+
+impl Condensed {
+    /// Buffers for `dims`.
+    pub fn new(dims: Dims) -> Self {
+        let Dims { n, m, h } = dims;
+        Self {
+            dims,
+            gamma: vec![0.0; (h + 1) * h * n * m],
+            s: vec![0.0; n * n],
+            s_next: vec![0.0; n * n],
+            sb: vec![0.0; h * n * m],
+            lambda: vec![0.0; n],
+            lambda_next: vec![0.0; n],
+            tmp: vec![0.0; n * n + m],
+            row: vec![0.0; h * m],
+            qp: ActiveSetQp::new(h * m, h * m),
+        }
+    }
+
+    /// Builds the dense QP of the tube `t` with stage model `model` and
+    /// tightening factor `z`.
+    pub fn build(&mut self, t: &Tube, model: &StageModel<'_>, z: f64) {
+        self.sensitivities(t);
+        self.backward(t, model);
+        self.hessian(model);
+        self.shift_and_smooth(t, model.smoothness);
+        self.rows(t, z);
+    }
+
+    fn sensitivities(&mut self, t: &Tube) {
+        let Dims { n, m, h } = self.dims;
+        for i in 0..h {
+            let a = &t.fs[i * n * n..(i + 1) * n * n];
+            for j in 0..i {
+                let (src, dst) = ((i * h + j) * n * m, ((i + 1) * h + j) * n * m);
+                for r in 0..n {
+                    for c in 0..m {
+                        self.tmp[c] = (0..n).map(|l| a[r * n + l] * self.gamma[src + l * m + c]).sum();
+                    }
+                    self.gamma[dst + r * m..dst + (r + 1) * m].copy_from_slice(&self.tmp[..m]);
+                }
+            }
+            let dst = ((i + 1) * h + i) * n * m;
+            self.gamma[dst..dst + n * m].copy_from_slice(&t.fa[i * n * m..(i + 1) * n * m]);
+        }
+    }
+
+    /// `S_{l+1} B_l` for every `l`, and the gradient in the actions.
+    fn backward(&mut self, t: &Tube, model: &StageModel<'_>) {
+        let Dims { n, m, h } = self.dims;
+        let k = n + m;
+        self.s.iter_mut().for_each(|v| *v = 0.0);
+        self.lambda.iter_mut().for_each(|v| *v = 0.0);
+        for l in (0..h).rev() {
+            let (a, b) = (&t.fs[l * n * n..(l + 1) * n * n], &t.fa[l * n * m..(l + 1) * n * m]);
+            for r in 0..n {
+                for c in 0..m {
+                    self.sb[l * n * m + r * m + c] = (0..n).map(|x| self.s[r * n + x] * b[x * m + c]).sum();
+                }
+            }
+            let g = &model.gradient[l * k..(l + 1) * k];
+            for c in 0..m {
+                let bl: f64 = (0..n).map(|r| b[r * m + c] * self.lambda[r]).sum();
+                self.qp.linear[l * m + c] = g[n + c] + bl;
+            }
+            if l == 0 {
+                break;
+            }
+            let cxx = &model.curvature[l * k * k..(l + 1) * k * k];
+            // S_l = C^xx_l + A_lᵀ S_{l+1} A_l; λ_l = ĝ^x_l + A_lᵀ λ_{l+1}.
+            for r in 0..n {
+                for c in 0..n {
+                    self.tmp[r * n + c] = (0..n).map(|x| self.s[r * n + x] * a[x * n + c]).sum();
+                }
+            }
+            for r in 0..n {
+                for c in 0..n {
+                    let v: f64 = (0..n).map(|x| a[x * n + r] * self.tmp[x * n + c]).sum();
+                    self.s_next[r * n + c] = cxx[r * k + c] + v;
+                }
+                let v: f64 = (0..n).map(|x| a[x * n + r] * self.lambda[x]).sum();
+                self.lambda_next[r] = g[r] + v;
+            }
+            std::mem::swap(&mut self.s, &mut self.s_next);
+            std::mem::swap(&mut self.lambda, &mut self.lambda_next);
+        }
+    }
+
+    /// The stage part of the Hessian, both triangles.
+    fn hessian(&mut self, model: &StageModel<'_>) {
+        let Dims { n, m, h } = self.dims;
+        let (k, big) = (n + m, h * m);
+        for l in 0..h {
+            let cl = &model.curvature[l * k * k..(l + 1) * k * k];
+            let sb = &self.sb[l * n * m..(l + 1) * n * m];
+            for j in 0..=l {
+                let g1 = gamma_at(&self.gamma, self.dims, l + 1, j);
+                for a in 0..m {
+                    for b in 0..m {
+                        let mut v: f64 = (0..n).map(|r| g1[r * m + a] * sb[r * m + b]).sum();
+                        if j < l {
+                            let g0 = gamma_at(&self.gamma, self.dims, l, j);
+                            v += (0..n).map(|r| g0[r * m + a] * cl[r * k + n + b]).sum::<f64>();
+                        } else {
+                            v += cl[(n + a) * k + n + b];
+                        }
+                        let (row, col) = (j * m + a, l * m + b);
+                        self.qp.hessian[row * big + col] = v;
+                        self.qp.hessian[col * big + row] = v;
+                    }
+                }
+            }
+        }
+    }
+
+    /// The linear term in `u` (not `u - ū`), then the smoothness term.
+    fn shift_and_smooth(&mut self, t: &Tube, rho: f64) {
+        let big = self.dims.h * self.dims.m;
+        let plan = &t.actions[..big];
+        for r in 0..big {
+            self.qp.linear[r] -= (0..big).map(|c| self.qp.hessian[r * big + c] * plan[c]).sum::<f64>();
+        }
+        let m = self.dims.m;
+        for i in 1..self.dims.h {
+            for c in 0..m {
+                let (prev, cur) = ((i - 1) * m + c, i * m + c);
+                self.qp.hessian[prev * big + prev] += 2.0 * rho;
+                self.qp.hessian[cur * big + cur] += 2.0 * rho;
+                self.qp.hessian[prev * big + cur] -= 2.0 * rho;
+                self.qp.hessian[cur * big + prev] -= 2.0 * rho;
+            }
+        }
+    }
+
+    /// The tightened rows `h̄_i + ∇h_i Γ_i (u - ū) + z σ_i <= t_i`.
+    fn rows(&mut self, t: &Tube, z: f64) {
+        let Dims { n, m, h } = self.dims;
+        self.qp.clear_rows();
+        for i in 1..=h {
+            let grad = &t.hs[(i - 1) * n..i * n];
+            let mut row = std::mem::take(&mut self.row);
+            row.iter_mut().for_each(|v| *v = 0.0);
+            for j in 0..i {
+                let g = gamma_at(&self.gamma, self.dims, i, j);
+                for c in 0..m {
+                    row[j * m + c] = (0..n).map(|r| grad[r] * g[r * m + c]).sum();
+                }
+            }
+            self.qp.tightened(t.h[i - 1], z * t.sigma[i - 1], &row, &t.actions[..h * m]);
+            self.row = row;
+        }
+    }
+}
+
+/// `Γ_{i,j}` in `gamma`, `n x m` row-major.
+fn gamma_at(gamma: &[f64], dims: Dims, i: usize, j: usize) -> &[f64] {
+    let Dims { n, m, h } = dims;
+    let at = (i * h + j) * n * m;
+    &gamma[at..at + n * m]
+}

@@ -1,0 +1,565 @@
+//! A small dense, strictly convex QP solved by the dual active-set method
+//! of Goldfarb and Idnani.
+//!
+//! ```text
+//! minimise   ½ xᵀ G x + aᵀ x
+//! subject to c_iᵀ x >= b_i           (general rows, i < rows)
+//!            low_j <= x_j <= high_j   (the first `bounded` variables)
+//! ```
+//!
+//! The method starts from the unconstrained minimum and adds violated
+//! constraints one at a time, dropping those whose multiplier would turn
+//! negative; every step keeps the dual feasible, so the first primal
+//! feasible point is the optimum, exact up to rounding. It works on
+//! `J = L⁻ᵀ` (`G = L Lᵀ`) and the `QR` factor `R` of the active normals,
+//! updated by Givens rotations, so one step costs `O(n²)`.
+//!
+//! # Requirements on the problem
+//! `G` symmetric positive definite (else [`DenseStatus::NotConvex`]).
+//!
+//! # Reference
+//! D. Goldfarb and A. Idnani (1983). A numerically stable dual method for
+//! solving strictly convex quadratic programs. *Mathematical Programming*
+//! 27, 1-33.
+
+/// How a dense solve ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DenseStatus {
+    /// The optimum was found.
+    Solved,
+    /// No point satisfies the constraints.
+    Infeasible,
+    /// `G` is not positive definite (or not finite).
+    NotConvex,
+    /// The iteration limit was reached.
+    Stalled,
+}
+
+/// The data of one dense QP; see the module documentation.
+#[derive(Debug, Clone, Copy)]
+pub struct DenseProblem<'a> {
+    /// `G`, `n x n` row-major (only the lower triangle is read).
+    pub g: &'a [f64],
+    /// The linear term `a`.
+    pub a: &'a [f64],
+    /// The general rows `c_i`, `rows x n` row-major.
+    pub c: &'a [f64],
+    /// Their right-hand sides `b_i`.
+    pub b: &'a [f64],
+    /// Lower bounds of the first `low.len()` variables.
+    pub low: &'a [f64],
+    /// Upper bounds of the same variables.
+    pub high: &'a [f64],
+}
+
+impl DenseProblem<'_> {
+    fn rows(&self) -> usize {
+        self.b.len()
+    }
+
+    fn constraints(&self) -> usize {
+        self.rows() + 2 * self.low.len()
+    }
+
+    /// Constraint `i` as a bound, `(j, 1.0)` for `x_j >= low_j` (at
+    /// `rows + 2j`) and `(j, -1.0)` for `-x_j >= -high_j` (at
+    /// `rows + 2j + 1`); `None` for a general row.
+    fn bound(&self, i: usize) -> Option<(usize, f64)> {
+        let k = i.checked_sub(self.rows())?;
+        Some((k / 2, if k.is_multiple_of(2) { 1.0 } else { -1.0 }))
+    }
+
+    /// `b_i`, the right-hand side of constraint `i`.
+    fn rhs(&self, i: usize) -> f64 {
+        match self.bound(i) {
+            None => self.b[i],
+            Some((j, sign)) if sign > 0.0 => self.low[j],
+            Some((j, _)) => -self.high[j],
+        }
+    }
+
+    /// `c_iᵀ v`.
+    fn normal_dot(&self, i: usize, v: &[f64]) -> f64 {
+        let n = self.a.len();
+        match self.bound(i) {
+            None => dot(&self.c[i * n..(i + 1) * n], v),
+            Some((j, sign)) => sign * v[j],
+        }
+    }
+
+    /// `c_iᵀ v - b_i`.
+    fn slack(&self, i: usize, v: &[f64]) -> f64 {
+        self.normal_dot(i, v) - self.rhs(i)
+    }
+}
+
+/// Workspace of the Goldfarb–Idnani method for `n` variables.
+#[derive(Debug, Clone)]
+pub struct DenseQp {
+    n: usize,
+    /// `J`, `n x n` row-major.
+    j: Vec<f64>,
+    /// `R`, upper triangular, `n x n` row-major (the leading `q x q` used).
+    r: Vec<f64>,
+    active: Vec<usize>,
+    is_active: Vec<bool>,
+    u: Vec<f64>,
+    x: Vec<f64>,
+    prev: Vec<f64>,
+    shifted: Vec<f64>,
+    y: Vec<f64>,
+    d: Vec<f64>,
+    z: Vec<f64>,
+    rv: Vec<f64>,
+    multipliers: Vec<f64>,
+    iterations: u32,
+    rounds: u32,
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// Feasibility tolerance of a constraint, relative to its scale.
+const TOLERANCE: f64 = 1e-11;
+/// Proximal-point rounds end when no entry of the point moves by more than
+/// this, relative to the point's size.
+const PROX_TOLERANCE: f64 = 1e-12;
+/// Most proximal-point rounds of one solve.
+const MAX_ROUNDS: usize = 500;
+
+impl DenseQp {
+    /// A workspace for problems of `n` variables.
+    pub fn new(n: usize) -> Self {
+        Self {
+            n,
+            j: vec![0.0; n * n],
+            r: vec![0.0; n * n],
+            active: Vec::with_capacity(n),
+            is_active: Vec::new(),
+            u: Vec::with_capacity(n + 1),
+            x: vec![0.0; n],
+            prev: vec![0.0; n],
+            shifted: vec![0.0; n],
+            y: vec![0.0; n],
+            d: vec![0.0; n],
+            z: vec![0.0; n],
+            rv: vec![0.0; n],
+            multipliers: Vec::new(),
+            iterations: 0,
+            rounds: 0,
+        }
+    }
+
+    /// The solution of the last solve.
+    pub fn solution(&self) -> &[f64] {
+        &self.x
+    }
+
+    /// The multiplier of every constraint at the last solution (zero for
+    /// inactive ones), general rows first, then `low_j`, `high_j` per bound.
+    pub fn multipliers(&self) -> &[f64] {
+        &self.multipliers
+    }
+
+    /// Constraints added or dropped in the last solve.
+    pub fn iterations(&self) -> u32 {
+        self.iterations
+    }
+
+    /// Proximal-point rounds of the last solve (1 without them).
+    pub fn rounds(&self) -> u32 {
+        self.rounds
+    }
+
+    /// Solves `problem`. With `prox > 0`, `G` need only be positive
+    /// semi-definite: proximal-point rounds solve the problem with
+    /// `G + prox I` and `a - prox x_k` from `x_0 = start` until the point
+    /// stops moving, each round starting from the last one's active set.
+    /// `warm` names constraints to start active (a guess, such as the last
+    /// solve's [`DenseQp::active`]): the method then starts from the
+    /// minimiser on them, after dropping those whose multiplier is negative.
+    pub fn solve(&mut self, problem: &DenseProblem<'_>, prox: f64, start: &[f64], warm: &[usize]) -> DenseStatus {
+        assert_eq!(problem.a.len(), self.n, "linear term must have n entries");
+        self.iterations = 0;
+        let status = self.proximal_rounds(problem, prox, start, warm);
+        self.multipliers.clear();
+        self.multipliers.resize(problem.constraints(), 0.0);
+        for (&i, &u) in self.active.iter().zip(&self.u) {
+            self.multipliers[i] = u;
+        }
+        status
+    }
+
+    fn proximal_rounds(&mut self, problem: &DenseProblem<'_>, prox: f64, start: &[f64], warm: &[usize]) -> DenseStatus {
+        self.active.clear();
+        self.u.clear();
+        if !self.factor(problem.g, prox) {
+            return DenseStatus::NotConvex;
+        }
+        self.force(problem, warm);
+        self.prev.copy_from_slice(start);
+        let limit = 10 * (self.n + problem.constraints()) as u32 + 50;
+        for round in 0..MAX_ROUNDS {
+            self.rounds = round as u32 + 1;
+            for ((s, &a), &p) in self.shifted.iter_mut().zip(problem.a).zip(&self.prev) {
+                *s = a - prox * p;
+            }
+            self.equality_point(problem);
+            while let Some(k) = self.most_negative() {
+                self.remove(k);
+                self.equality_point(problem);
+            }
+            while let Some(p) = self.most_violated(problem) {
+                match self.add(problem, p, limit) {
+                    DenseStatus::Solved => {}
+                    other => return other,
+                }
+            }
+            let scale = 1.0 + self.x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let change = self.x.iter().zip(&self.prev).fold(0.0f64, |m, (x, p)| m.max((x - p).abs()));
+            if prox == 0.0 || change <= PROX_TOLERANCE * scale {
+                return DenseStatus::Solved;
+            }
+            self.prev.copy_from_slice(&self.x);
+        }
+        DenseStatus::Stalled
+    }
+
+    /// Makes the constraints `warm` active without steps, skipping repeated,
+    /// unknown and linearly dependent ones.
+    fn force(&mut self, problem: &DenseProblem<'_>, warm: &[usize]) {
+        self.is_active.clear();
+        self.is_active.resize(problem.constraints(), false);
+        for &i in warm {
+            if i >= problem.constraints() || self.is_active[i] || self.active.len() == self.n {
+                continue;
+            }
+            self.normal_in_j(problem, i);
+            let q = self.active.len();
+            let free: f64 = self.d[q..].iter().map(|v| v * v).sum();
+            let all: f64 = self.d.iter().map(|v| v * v).sum();
+            if free > 1e-14 * all {
+                self.u.push(0.0);
+                self.push(i);
+                self.is_active[i] = true;
+            }
+        }
+    }
+
+    /// The active constraints of the last solve.
+    pub fn active(&self) -> &[usize] {
+        &self.active
+    }
+
+    /// The active constraint with the most negative multiplier, if any.
+    fn most_negative(&self) -> Option<usize> {
+        let mut best = None;
+        let mut worst = 0.0;
+        for (k, &u) in self.u.iter().enumerate() {
+            if u < worst {
+                worst = u;
+                best = Some(k);
+            }
+        }
+        best
+    }
+
+    /// The minimiser with the active constraints as equalities, and their
+    /// multipliers: with `y₁ = R⁻ᵀ b_W`, `x = J₁ y₁ - J₂ J₂ᵀ a` and
+    /// `u = R⁻¹ (y₁ + J₁ᵀ a)`.
+    fn equality_point(&mut self, problem: &DenseProblem<'_>) {
+        let (n, q) = (self.n, self.active.len());
+        self.d.iter_mut().for_each(|v| *v = 0.0);
+        for r in 0..n {
+            let a = self.shifted[r];
+            for (d, &jv) in self.d.iter_mut().zip(&self.j[r * n..(r + 1) * n]) {
+                *d += a * jv;
+            }
+        }
+        for k in 0..q {
+            let mut v = problem.rhs(self.active[k]);
+            for c in 0..k {
+                v -= self.r[c * n + k] * self.y[c];
+            }
+            self.y[k] = v / self.r[k * n + k];
+        }
+        for r in 0..n {
+            let row = &self.j[r * n..(r + 1) * n];
+            self.x[r] = dot(&row[..q], &self.y[..q]) - dot(&row[q..], &self.d[q..]);
+        }
+        self.u.resize(q, 0.0);
+        for k in (0..q).rev() {
+            let mut v = self.y[k] + self.d[k];
+            for c in k + 1..q {
+                v -= self.r[k * n + c] * self.u[c];
+            }
+            self.u[k] = v / self.r[k * n + k];
+        }
+    }
+
+    /// The constraint (not active) with the most negative scaled slack.
+    fn most_violated(&mut self, problem: &DenseProblem<'_>) -> Option<usize> {
+        self.is_active.clear();
+        self.is_active.resize(problem.constraints(), false);
+        for &i in &self.active {
+            self.is_active[i] = true;
+        }
+        let mut best = None;
+        let mut worst = -TOLERANCE;
+        for i in 0..problem.constraints() {
+            if self.is_active[i] {
+                continue;
+            }
+            let scale = 1.0 + if i < problem.rows() { problem.b[i].abs() } else { 0.0 };
+            let s = problem.slack(i, &self.x) / scale;
+            if s < worst {
+                worst = s;
+                best = Some(i);
+            }
+        }
+        best
+    }
+
+    /// Makes `p` active (steps 2 of the method), dropping constraints on
+    /// the way as needed.
+    fn add(&mut self, problem: &DenseProblem<'_>, p: usize, limit: u32) -> DenseStatus {
+        self.u.push(0.0);
+        loop {
+            self.iterations += 1;
+            if self.iterations > limit {
+                self.u.pop();
+                return DenseStatus::Stalled;
+            }
+            let q = self.active.len();
+            self.directions(problem, p);
+            // Partial (dual) step: the first active multiplier to reach zero.
+            let mut t1 = f64::INFINITY;
+            let mut drop = None;
+            for k in 0..q {
+                if self.rv[k] > 0.0 {
+                    let t = self.u[k] / self.rv[k];
+                    if t < t1 {
+                        t1 = t;
+                        drop = Some(k);
+                    }
+                }
+            }
+            // Full (primal) step: to the constraint's boundary.
+            let zz: f64 = self.z.iter().map(|v| v * v).sum();
+            let zn = problem.normal_dot(p, &self.z);
+            let t2 = if zz > 1e-24 && zn > 0.0 { -problem.slack(p, &self.x) / zn } else { f64::INFINITY };
+            let t = t1.min(t2);
+            if !t.is_finite() {
+                self.u.pop();
+                return DenseStatus::Infeasible;
+            }
+            if t2.is_finite() {
+                for (x, z) in self.x.iter_mut().zip(&self.z) {
+                    *x += t * z;
+                }
+            }
+            for k in 0..q {
+                self.u[k] -= t * self.rv[k];
+            }
+            self.u[q] += t;
+            if t2 <= t1 {
+                self.push(p);
+                return DenseStatus::Solved;
+            }
+            match drop {
+                Some(k) => self.remove(k),
+                None => {
+                    self.u.pop();
+                    return DenseStatus::Stalled;
+                }
+            }
+        }
+    }
+
+    /// `d = Jᵀ c_p`, `z = J₂ d₂` and `r = R⁻¹ d₁`.
+    fn directions(&mut self, problem: &DenseProblem<'_>, p: usize) {
+        let (n, q) = (self.n, self.active.len());
+        self.normal_in_j(problem, p);
+        for r in 0..n {
+            self.z[r] = dot(&self.j[r * n + q..(r + 1) * n], &self.d[q..]);
+        }
+        for k in (0..q).rev() {
+            let mut v = self.d[k];
+            for c in k + 1..q {
+                v -= self.r[k * n + c] * self.rv[c];
+            }
+            self.rv[k] = v / self.r[k * n + k];
+        }
+    }
+
+    /// `d = Jᵀ c_p`.
+    fn normal_in_j(&mut self, problem: &DenseProblem<'_>, p: usize) {
+        let n = self.n;
+        if let Some((j, sign)) = problem.bound(p) {
+            for (d, &jv) in self.d.iter_mut().zip(&self.j[j * n..(j + 1) * n]) {
+                *d = sign * jv;
+            }
+        } else {
+            let c = &problem.c[p * n..(p + 1) * n];
+            self.d.iter_mut().for_each(|v| *v = 0.0);
+            for (r, &cr) in c.iter().enumerate() {
+                if cr != 0.0 {
+                    for (d, &jv) in self.d.iter_mut().zip(&self.j[r * n..(r + 1) * n]) {
+                        *d += cr * jv;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Adds `p` (with `d = Jᵀ c_p`): a Householder reflection of the columns
+    /// `q..` of `J` zeroes `d` below position `q`; `d[..=q]` is `R`'s new
+    /// column.
+    fn push(&mut self, p: usize) {
+        let (n, q) = (self.n, self.active.len());
+        let tail = &mut self.d[q..];
+        let norm = tail.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if tail.len() > 1 && norm > 0.0 {
+            let alpha = if tail[0] > 0.0 { -norm } else { norm };
+            tail[0] -= alpha;
+            let beta: f64 = tail.iter().map(|v| v * v).sum();
+            if beta > 0.0 {
+                for r in 0..n {
+                    let row = &mut self.j[r * n + q..(r + 1) * n];
+                    let w = 2.0 * dot(row, tail) / beta;
+                    for (x, &v) in row.iter_mut().zip(tail.iter()) {
+                        *x -= w * v;
+                    }
+                }
+            }
+            tail[0] = alpha;
+            tail[1..].iter_mut().for_each(|v| *v = 0.0);
+        }
+        for k in 0..=q {
+            self.r[k * n + q] = self.d[k];
+        }
+        self.active.push(p);
+    }
+
+    /// Drops the `k`-th active constraint: its column leaves `R`, and
+    /// rotations restore the triangle, turning the columns of `J` alike.
+    fn remove(&mut self, k: usize) {
+        let (n, q) = (self.n, self.active.len());
+        for c in k..q - 1 {
+            for row in 0..=c + 1 {
+                self.r[row * n + c] = self.r[row * n + c + 1];
+            }
+        }
+        for c in k..q - 1 {
+            let (a, b) = (self.r[c * n + c], self.r[(c + 1) * n + c]);
+            if b != 0.0 {
+                let h = a.hypot(b);
+                let (cs, sn) = (a / h, b / h);
+                for col in c..q - 1 {
+                    let (x, y) = (self.r[c * n + col], self.r[(c + 1) * n + col]);
+                    self.r[c * n + col] = cs * x + sn * y;
+                    self.r[(c + 1) * n + col] = -sn * x + cs * y;
+                }
+                self.r[(c + 1) * n + c] = 0.0;
+                for r in 0..n {
+                    let (x, y) = (self.j[r * n + c], self.j[r * n + c + 1]);
+                    self.j[r * n + c] = cs * x + sn * y;
+                    self.j[r * n + c + 1] = -sn * x + cs * y;
+                }
+            }
+        }
+        self.active.remove(k);
+        self.u.remove(k);
+    }
+
+    /// `G + prox I = L Lᵀ`, then `J = L⁻ᵀ`; false if that is not positive
+    /// definite.
+    fn factor(&mut self, g: &[f64], prox: f64) -> bool {
+        let n = self.n;
+        let l = &mut self.r;
+        l.iter_mut().for_each(|v| *v = 0.0);
+        for c in 0..n {
+            let mut diag = g[c * n + c] + prox;
+            for k in 0..c {
+                diag -= l[c * n + k] * l[c * n + k];
+            }
+            if !(diag > 0.0 && diag.is_finite()) {
+                return false;
+            }
+            let diag = diag.sqrt();
+            l[c * n + c] = diag;
+            for r in c + 1..n {
+                let mut v = g[r * n + c];
+                for k in 0..c {
+                    v -= l[r * n + k] * l[c * n + k];
+                }
+                l[r * n + c] = v / diag;
+            }
+        }
+        // J = L⁻ᵀ: column k of J solves Lᵀ j = e_k, i.e. row k of L⁻¹.
+        self.j.iter_mut().for_each(|v| *v = 0.0);
+        for k in 0..n {
+            // Solve L y = e_k (y = column k of L⁻¹) by forward substitution.
+            for r in k..n {
+                let mut v = if r == k { 1.0 } else { 0.0 };
+                for c in k..r {
+                    v -= l[r * n + c] * self.j[k * n + c];
+                }
+                // Store y_r at J[k][r] (row k of J = column k of L⁻¹ = Jᵀ's row).
+                self.j[k * n + r] = v / l[r * n + r];
+            }
+        }
+        // Now J[k][r] = (L⁻¹)[r][k], i.e. J = (L⁻¹)ᵀ.
+        l.iter_mut().for_each(|v| *v = 0.0);
+        true
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// min ½|x|² + x_0 s.t. x_0 + 2 x_1 >= 1: the optimum is (-0.6, 0.8).
+    #[test]
+    fn solves_the_textbook_example() {
+        let mut qp = DenseQp::new(2);
+        let problem =
+            DenseProblem { g: &[1.0, 0.0, 0.0, 1.0], a: &[1.0, 0.0], c: &[1.0, 2.0], b: &[1.0], low: &[], high: &[] };
+        assert_eq!(qp.solve(&problem, 0.0, &[0.0; 2], &[]), DenseStatus::Solved);
+        let x = qp.solution();
+        assert!((x[0] + 0.6).abs() < 1e-12 && (x[1] - 0.8).abs() < 1e-12, "{x:?}");
+        assert!((qp.multipliers()[0] - 0.4).abs() < 1e-12);
+    }
+
+    /// A singular `G`: min ½ (x_0 - x_1)² - x_0 in the box [-1, 1]² has the
+    /// one minimiser (1, 1); the linear min x_0 + x_1 has (-1, -1).
+    #[test]
+    fn proximal_rounds_solve_semidefinite_problems() {
+        let mut qp = DenseQp::new(2);
+        let g = [1.0, -1.0, -1.0, 1.0];
+        let p = DenseProblem { g: &g, a: &[-1.0, 0.0], c: &[], b: &[], low: &[-1.0; 2], high: &[1.0; 2] };
+        assert_eq!(qp.solve(&p, 0.0, &[0.0; 2], &[]), DenseStatus::NotConvex);
+        assert_eq!(qp.solve(&p, 1e-3, &[0.0; 2], &[]), DenseStatus::Solved);
+        let x = qp.solution();
+        assert!((x[0] - 1.0).abs() < 1e-9 && (x[1] - 1.0).abs() < 1e-9, "{x:?}");
+        let p = DenseProblem { g: &[0.0; 4], a: &[1.0, 1.0], c: &[], b: &[], low: &[-1.0; 2], high: &[1.0; 2] };
+        assert_eq!(qp.solve(&p, 1e-3, &[0.5, 0.0], &[2, 1]), DenseStatus::Solved);
+        assert!(qp.solution().iter().all(|&v| (v + 1.0).abs() < 1e-12), "{:?}", qp.solution());
+    }
+
+    #[test]
+    fn bounds_and_infeasibility() {
+        let mut qp = DenseQp::new(1);
+        // min ½ x² - 3x, x <= 1: x = 1, multiplier 2.
+        let p = DenseProblem { g: &[1.0], a: &[-3.0], c: &[], b: &[], low: &[-1.0], high: &[1.0] };
+        assert_eq!(qp.solve(&p, 0.0, &[0.0], &[]), DenseStatus::Solved);
+        assert!((qp.solution()[0] - 1.0).abs() < 1e-14);
+        assert!((qp.multipliers()[1] - 2.0).abs() < 1e-12);
+        // x >= 2 and x <= 1.
+        let p = DenseProblem { g: &[1.0], a: &[0.0], c: &[1.0], b: &[2.0], low: &[-1.0], high: &[1.0] };
+        assert_eq!(qp.solve(&p, 0.0, &[0.0], &[]), DenseStatus::Infeasible);
+        let p = DenseProblem { g: &[-1.0], a: &[0.0], c: &[], b: &[], low: &[], high: &[] };
+        assert_eq!(qp.solve(&p, 0.0, &[0.0], &[]), DenseStatus::NotConvex);
+    }
+}
