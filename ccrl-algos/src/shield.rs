@@ -35,6 +35,7 @@ use crate::{Error, Result};
 use ccrl_core::policy::Policy;
 use ccrl_core::{Real, System};
 use faer::MatRef;
+use ccrl_core::dual_seed;
 use num_dual::Dual64;
 use serde::{Deserialize, Serialize};
 
@@ -324,18 +325,14 @@ impl<S: System, P: Policy, B: Backup> Shield<S, P, B> {
                 }
                 return;
             }
-            for (d, &v) in ds.iter_mut().zip(x) {
-                *d = Dual64::from(v);
-            }
-            for j in 0..n {
-                ds[j].eps = 1.0;
-                backup.act(ds, da);
-                ds[j].eps = 0.0;
+            dual_seed::constants(ds, x);
+            dual_seed::columns(ds, |j, seeded| {
+                backup.act(seeded, da);
                 for k in 0..m {
                     gain[k * n + j] = da[k].eps;
                     u[k] = da[k].re;
                 }
-            }
+            });
         });
     }
 
