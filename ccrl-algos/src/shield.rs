@@ -32,10 +32,10 @@ use crate::online::{Layout, OnlineController, OnlineCore, RowWriter, SoftQp, Ste
 use crate::qp::{QpMethod, QpSettings, QpStatus};
 use crate::tube::Tube;
 use crate::{Error, Result};
+use ccrl_core::dual_seed;
 use ccrl_core::policy::Policy;
 use ccrl_core::{Real, System};
 use faer::MatRef;
-use ccrl_core::dual_seed;
 use num_dual::Dual64;
 use serde::{Deserialize, Serialize};
 
