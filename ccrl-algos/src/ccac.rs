@@ -22,6 +22,7 @@
 use crate::ccac_objective::{ConstraintCost, CriticStates, ObjectiveSettings};
 use crate::ccac_rollout::{ActorGradient, CcacRollout, GradientRequest};
 use crate::executor::StopRule;
+use crate::lagrangian::SafetyAverage;
 use crate::network::{InputScaling, NetworkConfig};
 use crate::penalty::{PenaltyRule, Weighting};
 use crate::record::{named, IterationRecord};
@@ -177,6 +178,10 @@ pub struct CcacState {
     /// The Lagrange multiplier of the `Lagrangian` penalty (0 otherwise).
     #[serde(default)]
     pub multiplier: f64,
+    /// The average of `p_s` that steers the multiplier, when it spans more
+    /// than the latest iteration (`estimate_error`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub safety: Option<SafetyAverage>,
 }
 
 /// The CCAC trainer on system `S`.
@@ -190,6 +195,7 @@ pub struct Ccac<'a, S: System> {
     critic_opt: Adam,
     iteration: u64,
     multiplier: f64,
+    safety: SafetyAverage,
     step: Vec<f64>,
     previous: Vec<f64>,
     name: String,
@@ -239,6 +245,7 @@ impl<'a, S: System> Ccac<'a, S> {
             critic,
             iteration: 0,
             multiplier: 0.0,
+            safety: SafetyAverage::default(),
             step: vec![0.0; pa],
             previous: Vec::with_capacity(pa.max(pc)),
             name,
@@ -289,6 +296,7 @@ impl<'a, S: System> Ccac<'a, S> {
         trainer.critic_opt = state.critic_opt;
         trainer.iteration = state.iteration;
         trainer.multiplier = state.multiplier;
+        trainer.safety = state.safety.unwrap_or_default();
         Ok(trainer)
     }
 
@@ -301,7 +309,14 @@ impl<'a, S: System> Ccac<'a, S> {
             critic_opt: self.critic_opt.clone(),
             iteration: self.iteration,
             multiplier: self.multiplier,
+            safety: self.averages().then_some(self.safety),
         }
+    }
+
+    /// Whether the multiplier reads an average over iterations rather
+    /// than the latest estimate.
+    fn averages(&self) -> bool {
+        self.config.penalty.averaging(self.config.delta, self.config.trajectories) < 1.0
     }
 
     /// The current policy.
@@ -349,8 +364,10 @@ impl<S: System> Trainer for Ccac<'_, S> {
         let k = self.iteration;
         let (delta, weighting, penalty) = (self.config.delta, self.config.weighting, self.config.penalty.clone());
         let lambda = self.multiplier;
+        let (alpha, average) = (penalty.averaging(delta, self.config.trajectories), self.safety);
+        let estimate = |p_s: f64| average.with(alpha, p_s).value();
         let outcome = self.rollout.run_adaptive(&self.actor, &self.critic, self.seed, k, |fwd| {
-            let w = penalty.weight(k, lambda, delta, fwd.safe_probability());
+            let w = penalty.weight(k, lambda, delta, estimate(fwd.safe_probability()));
             if w > 0.0 && weighting.needs_separate() {
                 GradientRequest::Separate
             } else {
@@ -359,7 +376,7 @@ impl<S: System> Trainer for Ccac<'_, S> {
             }
         })?;
         let p_s = outcome.safe_probability();
-        let w = penalty.weight(k, lambda, delta, p_s);
+        let w = penalty.weight(k, lambda, delta, estimate(p_s));
         check_finite(k, "reward objective J_r", &[outcome.reward_objective])?;
         check_finite(k, "critic loss", &[outcome.critic_loss])?;
         check_finite(k, "critic gradient", &outcome.critic_gradient)?;
@@ -391,20 +408,25 @@ impl<S: System> Trainer for Ccac<'_, S> {
         check_finite(k, "actor parameters", self.actor.net.params())?;
         check_finite(k, "critic parameters", self.critic.net.params())?;
         self.iteration += 1;
-        self.multiplier = penalty.advance(lambda, delta, p_s);
+        self.multiplier = penalty.advance(lambda, delta, estimate(p_s));
+        self.safety = average.with(alpha, p_s);
+        let mut values = named(&[
+            ("penalty_factor", penalty.factor(k, lambda)),
+            ("penalty_weight", w),
+            ("critic_loss", outcome.critic_loss),
+            ("actor_lr", actor_lr),
+            ("critic_lr", critic_lr),
+        ]);
+        if alpha < 1.0 {
+            values.extend(named(&[("safe_estimate", self.safety.value())]));
+        }
         Ok(IterationRecord {
             iteration: k,
             wall_seconds: 0.0,
             safe_probability: p_s,
             reward_objective: outcome.reward_objective,
             constraint_objective: outcome.constraint_objective,
-            values: named(&[
-                ("penalty_factor", penalty.factor(k, lambda)),
-                ("penalty_weight", w),
-                ("critic_loss", outcome.critic_loss),
-                ("actor_lr", actor_lr),
-                ("critic_lr", critic_lr),
-            ]),
+            values,
             update_size: actor_change.max(critic_change),
         })
     }

@@ -26,6 +26,15 @@
 //! of gains serve plants nobody tuned them for. The margin keeps the
 //! training estimate's noise (its standard error at M = 8192 is about
 //! 0.03 delta at delta = 0.1) from landing the policy below the threshold.
+//!
+//! At tight thresholds one iteration's estimate is too coarse to steer by:
+//! at delta = 0.001 and M = 4096 an iteration sees about four failures, a
+//! standard error of half a delta, so the weight jumps by half its size
+//! from one iteration to the next. With `estimate_error` set, the error is
+//! measured on an exponentially weighted average of recent iterations'
+//! `p_s` ([`SafetyAverage`]), long enough that its standard error is that
+//! fraction of delta; where one iteration already meets it (delta = 0.1 at
+//! M = 4096) the average is this iteration's estimate, bit for bit.
 
 use crate::{Error, Result};
 use serde::{Deserialize, Serialize};
@@ -44,11 +53,16 @@ pub struct PiLagrangian {
     pub margin: f64,
     /// Upper bound of the multiplier and the weight.
     pub max: f64,
+    /// The standard error, in units of delta, that the estimate of `p_s`
+    /// steering the multiplier should have: it averages as many recent
+    /// iterations as that needs ([`PiLagrangian::averaging`]). `None`
+    /// reads each iteration's own estimate.
+    pub estimate_error: Option<f64>,
 }
 
 impl Default for PiLagrangian {
     fn default() -> Self {
-        Self { kp: 1.0, ki: 0.05, margin: 0.1, max: 100.0 }
+        Self { kp: 1.0, ki: 0.05, margin: 0.1, max: 100.0, estimate_error: None }
     }
 }
 
@@ -76,7 +90,28 @@ impl PiLagrangian {
         if !(self.max.is_finite() && self.max > 0.0) {
             return Err(Error::out_of_range(format!("{field}.max"), format!("must be positive, got {}", self.max)));
         }
+        if let Some(e) = self.estimate_error {
+            if !(e.is_finite() && e > 0.0) {
+                return Err(Error::out_of_range(
+                    format!("{field}.estimate_error"),
+                    format!("must be positive, got {e}"),
+                ));
+            }
+        }
         Ok(())
+    }
+
+    /// The weight `alpha` of the newest iteration in the average of `p_s`,
+    /// for `trajectories` per iteration: one iteration's estimate has
+    /// variance `delta (1 - delta) / M`, an average over about `1 / alpha`
+    /// iterations that over `1 / alpha`, and `alpha` is the largest value
+    /// (at most 1) whose average has standard error `estimate_error`
+    /// deltas.
+    pub fn averaging(&self, delta: f64, trajectories: usize) -> f64 {
+        match self.estimate_error {
+            None => 1.0,
+            Some(e) => (trajectories as f64 * delta * e * e / (1.0 - delta)).min(1.0),
+        }
     }
 
     /// The error `e_k` for this iteration's safe probability.
@@ -93,6 +128,32 @@ impl PiLagrangian {
     /// The multiplier of the next iteration.
     pub fn advance(&self, lambda: f64, delta: f64, safe_probability: f64) -> f64 {
         (lambda + self.ki * self.error(delta, safe_probability)).clamp(0.0, self.max)
+    }
+}
+
+/// An exponentially weighted average of the iterations' `p_s`, normalised
+/// by the weight it has gathered so that the first iterations read their
+/// own mean rather than a value pulled towards zero.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct SafetyAverage {
+    /// The weighted sum of the estimates.
+    pub sum: f64,
+    /// The sum of the weights.
+    pub weight: f64,
+}
+
+impl SafetyAverage {
+    /// The average after one more iteration's `p_s`, weighted `alpha`.
+    pub fn with(self, alpha: f64, safe_probability: f64) -> Self {
+        if alpha >= 1.0 {
+            return Self { sum: safe_probability, weight: 1.0 };
+        }
+        Self { sum: (1.0 - alpha) * self.sum + alpha * safe_probability, weight: (1.0 - alpha) * self.weight + alpha }
+    }
+
+    /// The average itself.
+    pub fn value(&self) -> f64 {
+        self.sum / self.weight
     }
 }
 
@@ -118,6 +179,29 @@ mod tests {
         assert!((pi.weight(0.5, 0.1, 0.86) - 1.0).abs() < 1e-12);
         assert_eq!(pi.weight(0.0, 0.1, 0.99), 0.0);
         assert_eq!(pi.weight(1000.0, 0.1, 0.5), 100.0);
+    }
+
+    #[test]
+    fn averaging_spans_as_many_iterations_as_the_error_needs() {
+        let pi = PiLagrangian { estimate_error: Some(0.1), ..Default::default() };
+        // delta = 0.1, M = 4096: one iteration's error is 0.047 delta.
+        assert_eq!(pi.averaging(0.1, 4096), 1.0);
+        // delta = 0.001, M = 4096: about 24 iterations.
+        let alpha = pi.averaging(0.001, 4096);
+        assert!((1.0 / alpha - 24.39).abs() < 0.01, "1 / alpha = {}", 1.0 / alpha);
+        assert_eq!(PiLagrangian::default().averaging(0.001, 4096), 1.0);
+    }
+
+    #[test]
+    fn the_average_is_exact_for_one_iteration_and_a_mean_early_on() {
+        let p = 0.998_765_432_1;
+        assert_eq!(SafetyAverage::default().with(1.0, p).value().to_bits(), p.to_bits());
+        // Two iterations at alpha 0.5 read (1 - a) a x1 + a x2 over (1 - a) a + a.
+        let avg = SafetyAverage::default().with(0.5, 0.9).with(0.5, 1.0);
+        assert!((avg.value() - (0.25 * 0.9 + 0.5) / 0.75).abs() < 1e-15);
+        // A constant input reads back unchanged whatever alpha.
+        let steady = (0..50).fold(SafetyAverage::default(), |a, _| a.with(0.04, 0.999));
+        assert!((steady.value() - 0.999).abs() < 1e-12);
     }
 
     #[test]

@@ -110,6 +110,16 @@ impl PenaltyRule {
         }
     }
 
+    /// The weight of the newest iteration in the average of `p_s` that
+    /// steers the weight ([`PiLagrangian::averaging`]); 1 (no averaging)
+    /// for the rules other than `Lagrangian`.
+    pub fn averaging(&self, delta: f64, trajectories: usize) -> f64 {
+        match self {
+            PenaltyRule::Lagrangian(pi) => pi.averaging(delta, trajectories),
+            PenaltyRule::Adaptive(_) | PenaltyRule::Fixed(_) => 1.0,
+        }
+    }
+
     /// The multiplier after an iteration that measured `safe_probability`
     /// (unchanged, zero, for the rules without one).
     pub fn advance(&self, lambda: f64, delta: f64, safe_probability: f64) -> f64 {

@@ -35,8 +35,9 @@ const EXPERIMENT: &str = r#"(
     checkpoint_every: 7,
 )"#;
 
-/// The same run with CCAC-PI, whose multiplier and standardised networks
-/// must survive a checkpoint too.
+/// The same run with CCAC-PI, whose multiplier, its average of `p_s`
+/// (about seven iterations at this `estimate_error`) and standardised
+/// networks must survive a checkpoint too.
 const PRESET: &str = r#"(
     name: "resumable_pi",
     seed: 3,
@@ -44,6 +45,7 @@ const PRESET: &str = r#"(
     initial: UniformBox(low: [4.0, 5.0, 5.0], high: [6.0, 7.0, 7.0]),
     algorithm: CcacPi((
         delta: 0.1, trajectories: 512, horizon: 30, chunk_size: 64, critic_stride: 5,
+        multiplier: (estimate_error: Some(0.05)),
         actor: (hidden: [32, 32], activation: Relu), critic: (hidden: [32, 32], activation: Relu),
         actor_lr: Exponential(start: 1e-3, end: 1e-4, iterations: 400),
         stop: (max_iterations: 400),
@@ -92,6 +94,7 @@ fn a_killed_and_resumed_ccac_pi_run_matches_an_uninterrupted_one() {
     // The multiplier moved, so the resumed run had to restore it.
     let metrics = std::fs::read_to_string(whole.join("metrics.csv")).unwrap();
     assert!(metrics.lines().skip(1).any(|l| l.split(',').nth(5).unwrap().parse::<f64>().unwrap() > 0.0));
+    assert!(metrics.lines().next().unwrap().contains("safe_estimate"), "the averaged estimate is recorded");
     let _ = std::fs::remove_dir_all(whole.parent().unwrap());
 }
 
