@@ -11,7 +11,7 @@ use ccrl_algos::ccac_rollout::CcacRollout;
 use ccrl_algos::method::CheckSetup;
 use ccrl_algos::network::NetworkConfig;
 use ccrl_core::activation::Activation;
-use ccrl_core::check::{check_jacobians, sample_points, CheckItem};
+use ccrl_core::check::{check_affine, check_jacobians, sample_points, CheckItem};
 use ccrl_core::policy::{Actor, Critic};
 use ccrl_core::rng::{stream, Purpose};
 use ccrl_core::rollout::RolloutSettings;
@@ -22,6 +22,9 @@ use std::path::Path;
 /// Largest relative error accepted for plant Jacobians (central
 /// differences with step 1e-6 are accurate to about 1e-9 on smooth code).
 pub const JACOBIAN_TOLERANCE: f64 = 1e-6;
+/// Largest relative difference accepted between a declared-affine part's
+/// derivatives at a sample and at the origin: rounding only.
+pub const AFFINE_TOLERANCE: f64 = 1e-12;
 /// Largest relative error accepted for the rollout gradients (measured
 /// about 1e-9 on the shipped plants with smooth networks in f64).
 pub const ROLLOUT_TOLERANCE: f64 = 1e-6;
@@ -82,6 +85,9 @@ pub(crate) fn check_on<S: Plant>(
     let points = sample_points(system, &config.initial, &actor, samples, config.seed)?;
     let mut items: Vec<(CheckItem, f64)> =
         check_jacobians(system, &points).into_iter().map(|i| (i, JACOBIAN_TOLERANCE)).collect();
+    // An affine part's derivatives are exact constants: they may differ
+    // from the origin's only by rounding.
+    items.extend(check_affine(system, &points).into_iter().map(|i| (i, AFFINE_TOLERANCE)));
     // A small rollout of the experiment's horizon, in f64, keeps the check
     // fast and free of single-precision rounding.
     let sizes =

@@ -13,6 +13,7 @@ use crate::jacobian::JacobianWorkspace;
 use crate::policy::Actor;
 use crate::rng::{stream, Purpose};
 use crate::{Result, System};
+use faer::MatRef;
 use rand::RngExt;
 
 /// A point a plant is checked at: state, action and noise.
@@ -157,6 +158,50 @@ pub fn check_jacobians<S: System>(system: &S, points: &[Point]) -> Vec<CheckItem
         }
     }
     items
+}
+
+/// Tests the plant's [`System::affine`] promise: for every part it declares
+/// affine, its derivatives at every point against those at the origin,
+/// where the rollout takes them once. Parts not declared are not listed.
+pub fn check_affine<S: System>(system: &S, points: &[Point]) -> Vec<CheckItem> {
+    let declared = system.affine();
+    let (n, m, q) = (system.state_dim(), system.action_dim(), system.noise_dim());
+    let mut ws = JacobianWorkspace::new(system);
+    let mut origin = ws.new_local();
+    let mut here = ws.new_local();
+    ws.local(system, &vec![0.0; n], &vec![0.0; m], &vec![0.0; q], true, true, &mut origin);
+    let mut items = Vec::new();
+    let parts = [(declared.dynamics, "affine f"), (declared.reward, "affine r"), (declared.constraint, "affine h")];
+    for (k, (_, name)) in parts.iter().enumerate().filter(|(_, (on, _))| *on) {
+        let mut it = item(name);
+        for (p, (s, a, xi)) in points.iter().enumerate() {
+            ws.local(system, s, a, xi, true, true, &mut here);
+            let mut pairs = Vec::new();
+            match k {
+                0 => {
+                    matrix_pairs(origin.fs.as_ref(), here.fs.as_ref(), &mut pairs);
+                    matrix_pairs(origin.fa.as_ref(), here.fa.as_ref(), &mut pairs);
+                }
+                1 => pairs.extend(origin.rs.iter().chain(&origin.ra).zip(here.rs.iter().chain(&here.ra))),
+                _ => pairs.extend(origin.hs.iter().zip(&here.hs)),
+            }
+            for (&at_origin, &at_point) in pairs {
+                record(&mut it, error(at_point, at_origin), at_origin, || {
+                    format!("{name}: a derivative differs from the origin's at sample {p}, s = {s:?}, a = {a:?}")
+                });
+            }
+        }
+        items.push(it);
+    }
+    items
+}
+
+fn matrix_pairs<'a>(x: MatRef<'a, f64>, y: MatRef<'a, f64>, out: &mut Vec<(&'a f64, &'a f64)>) {
+    for j in 0..x.ncols() {
+        for i in 0..x.nrows() {
+            out.push((x.get(i, j), y.get(i, j)));
+        }
+    }
 }
 
 /// Compares exact gradients with (Richardson extrapolated) central

@@ -15,6 +15,7 @@
 
 pub mod activation;
 pub mod adam;
+pub mod affine;
 pub mod bounds;
 pub mod certify;
 pub mod check;

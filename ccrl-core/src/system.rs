@@ -78,4 +78,15 @@ pub trait System: Send + Sync {
     fn noise_density(&self) -> Option<crate::noise_density::NoiseDensity> {
         None
     }
+
+    /// Which of `step`, `reward` and `constraint` are affine in all their
+    /// inputs (none, unless the plant says so).
+    ///
+    /// The rollout then takes those derivatives once instead of at every
+    /// step of every trajectory ([`crate::affine`]). Declare only what holds
+    /// everywhere: a wrong promise gives wrong gradients, and `ccrl-cli
+    /// check` reports it.
+    fn affine(&self) -> crate::affine::AffineParts {
+        crate::affine::AffineParts::NONE
+    }
 }

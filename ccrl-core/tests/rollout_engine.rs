@@ -4,6 +4,7 @@
 //! stored ones.
 
 use ccrl_core::activation::Activation;
+use ccrl_core::affine::AffineParts;
 use ccrl_core::bounds::ActionBounds;
 use ccrl_core::initial::InitialDistribution;
 use ccrl_core::mlp::Mlp;
@@ -45,6 +46,44 @@ impl System for Swing {
     }
     fn sample_noise<R: Rng + ?Sized>(&self, rng: &mut R, xi: &mut [f64]) {
         xi[0] = standard_normal(rng);
+    }
+}
+
+/// A cart with affine dynamics and constraint but a quadratic reward,
+/// declaring whichever parts the test asks for.
+struct Cart {
+    bounds: ActionBounds,
+    declared: AffineParts,
+}
+
+impl System for Cart {
+    fn state_dim(&self) -> usize {
+        2
+    }
+    fn action_dim(&self) -> usize {
+        1
+    }
+    fn noise_dim(&self) -> usize {
+        1
+    }
+    fn action_bounds(&self) -> &ActionBounds {
+        &self.bounds
+    }
+    fn step<D: Real>(&self, s: &[D], a: &[D], xi: &[D], next: &mut [D]) {
+        next[0] = s[0] + s[1] * 0.1;
+        next[1] = s[1] * 0.9 - s[0] * 0.05 + a[0] * 0.1 + xi[0] * 0.03;
+    }
+    fn reward<D: Real>(&self, s: &[D], a: &[D]) -> D {
+        -(s[0] * s[0]) - a[0] * a[0] * 0.1
+    }
+    fn constraint<D: Real>(&self, s: &[D]) -> D {
+        s[0] * 0.5 + s[1] - 0.2
+    }
+    fn sample_noise<R: Rng + ?Sized>(&self, rng: &mut R, xi: &mut [f64]) {
+        xi[0] = standard_normal(rng);
+    }
+    fn affine(&self) -> AffineParts {
+        self.declared
     }
 }
 
@@ -113,7 +152,13 @@ fn setup() -> (Swing, InitialDistribution, Actor) {
     (sys, init, actor)
 }
 
-fn run(sys: &Swing, init: &InitialDistribution, actor: &Actor, storage: Storage, grad: bool) -> RolloutRun<(f64, f64)> {
+fn run<S: System>(
+    sys: &S,
+    init: &InitialDistribution,
+    actor: &Actor,
+    storage: Storage,
+    grad: bool,
+) -> RolloutRun<(f64, f64)> {
     let sizes = RolloutSettings { trajectories: 11, horizon: 9, chunk_size: 3, precision: Precision::F64 };
     let objective = Linear { rho: 0.9, trajectories: sizes.trajectories };
     let mut engine = Rollout::new(sys, init, sizes).unwrap();
@@ -149,4 +194,26 @@ fn recomputed_forward_passes_give_the_stored_results() {
     let stored = run(&sys, &init, &actor, Storage::Stored, true);
     assert_eq!(stored, run(&sys, &init, &actor, Storage::Recompute, true));
     assert_eq!(stored.safe.len(), 11);
+}
+
+#[test]
+fn declared_affine_parts_give_the_same_gradient_bit_for_bit() {
+    let (_, init, actor) = setup();
+    let cart = |declared| Cart { bounds: ActionBounds::new(vec![-1.0], vec![1.0]).unwrap(), declared };
+    let reference = run(&cart(AffineParts::NONE), &init, &actor, Storage::Stored, true);
+    assert!(reference.gradients[0].iter().any(|g| g.abs() > 1e-3), "the gradient is not trivially zero");
+    let honest = [
+        AffineParts { dynamics: true, reward: false, constraint: true },
+        AffineParts { dynamics: true, reward: false, constraint: false },
+        AffineParts { dynamics: false, reward: false, constraint: true },
+    ];
+    for declared in honest {
+        let got = run(&cart(declared), &init, &actor, Storage::Stored, true);
+        let bits = |g: &[f64]| g.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(&got.gradients[0]), bits(&reference.gradients[0]), "{declared:?}");
+    }
+    // A false promise (the reward is quadratic) is taken at its word: the
+    // reward's slope at the origin is zero, and the gradient changes.
+    let false_promise = run(&cart(AffineParts::ALL), &init, &actor, Storage::Stored, true);
+    assert_ne!(false_promise.gradients[0], reference.gradients[0]);
 }

@@ -11,6 +11,7 @@
 //! the action is the ego acceleration in `(-4, 3)`; the reward is
 //! `0.2 v_e - 0.05 eps` and the constraint `eps > 2`, i.e. `h(s) = 2 - eps`.
 
+use ccrl_core::affine::AffineParts;
 use ccrl_core::bounds::ActionBounds;
 use ccrl_core::noise::TruncatedNormal;
 use ccrl_core::noise_density::NoiseDensity;
@@ -137,6 +138,10 @@ impl System for CarFollowing {
 
     fn noise_covariance(&self) -> Option<Vec<f64>> {
         Some(vec![self.noise.variance()])
+    }
+
+    fn affine(&self) -> AffineParts {
+        AffineParts::ALL
     }
 }
 

@@ -11,6 +11,7 @@
 //! function `h`. Several half-planes can be combined by the user into one
 //! smooth `h` in a Rust plant; a single row keeps this plant exactly linear.
 
+use ccrl_core::affine::AffineParts;
 use ccrl_core::bounds::ActionBounds;
 use ccrl_core::noise::{standard_normal, TruncatedNormal};
 use ccrl_core::noise_density::NoiseDensity;
@@ -265,5 +266,9 @@ impl System for LinearGaussian {
         let v = self.noise.as_ref().map_or(1.0, TruncatedNormal::variance);
         let q = self.q;
         Some((0..q * q).map(|k| if k % (q + 1) == 0 { v } else { 0.0 }).collect())
+    }
+
+    fn affine(&self) -> AffineParts {
+        AffineParts { dynamics: true, reward: self.quad_s.is_none() && self.quad_a.is_none(), constraint: true }
     }
 }

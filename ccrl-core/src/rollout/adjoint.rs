@@ -5,6 +5,7 @@
 use super::actor::ActorPasses;
 use super::objective::Objective;
 use super::trajectories::Trajectories;
+use crate::affine::AffineParts;
 use crate::jacobian::{JacobianWorkspace, LocalDerivatives};
 use crate::phase_meter::{self, Phase};
 use crate::policy::Actor;
@@ -23,7 +24,10 @@ pub(super) struct Adjoint<T> {
     rho: Vec<Option<f64>>,
     beta: Vec<f64>,
     jac: JacobianWorkspace,
+    /// The derivatives at the current step; the parts the plant declares
+    /// affine are filled once, in [`Adjoint::new`], and never rewritten.
     local: LocalDerivatives,
+    affine: AffineParts,
     s: Vec<f64>,
     a: Vec<f64>,
     hs: Vec<f64>,
@@ -43,7 +47,14 @@ impl<T: NetScalar> Adjoint<T> {
     /// Buffers for `cap` trajectories of `system` under `actor`.
     pub(super) fn new<S: System>(system: &S, actor: &Actor, cap: usize) -> Self {
         let n = system.state_dim();
-        let jac = JacobianWorkspace::new(system);
+        let mut jac = JacobianWorkspace::new(system);
+        let affine = system.affine();
+        let mut local = jac.new_local();
+        if affine != AffineParts::NONE {
+            let (zero_s, zero_a, zero_xi) =
+                (vec![0.0; n], vec![0.0; system.action_dim()], vec![0.0; system.noise_dim()]);
+            jac.local(system, &zero_s, &zero_a, &zero_xi, true, true, &mut local);
+        }
         Self {
             cap,
             lam: Vec::new(),
@@ -51,7 +62,8 @@ impl<T: NetScalar> Adjoint<T> {
             grads: Vec::new(),
             rho: Vec::new(),
             beta: Vec::new(),
-            local: jac.new_local(),
+            local,
+            affine,
             jac,
             s: vec![0.0; n],
             a: vec![0.0; system.action_dim()],
@@ -145,12 +157,41 @@ impl<T: NetScalar> Adjoint<T> {
             paths.state(t, i, &mut self.s);
             paths.action(t, i, &mut self.a);
             let want_cost = needs_cost && t >= 1 && objective.counts_constraint(chunk, i, t);
-            let xi = paths.noise(t, i);
-            self.jac.local(inputs.system, &self.s, &self.a, xi, needs_reward, want_cost, &mut self.local);
+            self.derivatives(inputs, t, i, needs_reward, want_cost);
             let cost_w = if want_cost { objective.constraint_cotangent(self.local.constraint) } else { 0.0 };
             for k in 0..inputs.heads.len() {
                 self.step_row(k, i, paths.rows(), cost_w);
             }
+        }
+    }
+
+    /// Trajectory `i`'s derivatives at step `t` into `self.local`: all in
+    /// one set of dual passes, or, for a plant with affine dynamics, only
+    /// the reward's and the constraint's that are not constant. An affine
+    /// constraint's value is the forward pass's `h(s_t)`, the same number.
+    fn derivatives<S: System, O: Objective>(
+        &mut self,
+        inputs: &Inputs<'_, S, O>,
+        t: usize,
+        i: usize,
+        want_reward: bool,
+        want_cost: bool,
+    ) {
+        let (system, local) = (inputs.system, &mut self.local);
+        if !self.affine.dynamics {
+            let xi = inputs.paths.noise(t, i);
+            self.jac.local(system, &self.s, &self.a, xi, want_reward, want_cost, local);
+            return;
+        }
+        if want_reward && !self.affine.reward {
+            self.jac.reward(system, &self.s, &self.a, &mut local.rs, &mut local.ra);
+        }
+        if want_cost {
+            local.constraint = if self.affine.constraint {
+                inputs.paths.constraint(t - 1, i)
+            } else {
+                self.jac.constraint(system, &self.s, &mut local.hs)
+            };
         }
     }
 
