@@ -84,18 +84,22 @@ impl Condensed {
     fn sensitivities(&mut self, t: &Tube) {
         let Dims { n, m, h } = self.dims;
         for i in 0..h {
-            let a = &t.fs[i * n * n..(i + 1) * n * n];
+            let (a, b) = (t.fs(i), t.fa(i));
             for j in 0..i {
                 let (src, dst) = ((i * h + j) * n * m, ((i + 1) * h + j) * n * m);
                 for r in 0..n {
                     for c in 0..m {
-                        self.tmp[c] = (0..n).map(|l| a[r * n + l] * self.gamma[src + l * m + c]).sum();
+                        self.tmp[c] = (0..n).map(|l| a[(r, l)] * self.gamma[src + l * m + c]).sum();
                     }
                     self.gamma[dst + r * m..dst + (r + 1) * m].copy_from_slice(&self.tmp[..m]);
                 }
             }
             let dst = ((i + 1) * h + i) * n * m;
-            self.gamma[dst..dst + n * m].copy_from_slice(&t.fa[i * n * m..(i + 1) * n * m]);
+            for r in 0..n {
+                for c in 0..m {
+                    self.gamma[dst + r * m + c] = b[(r, c)];
+                }
+            }
         }
     }
 
@@ -106,15 +110,15 @@ impl Condensed {
         self.s.iter_mut().for_each(|v| *v = 0.0);
         self.lambda.iter_mut().for_each(|v| *v = 0.0);
         for l in (0..h).rev() {
-            let (a, b) = (&t.fs[l * n * n..(l + 1) * n * n], &t.fa[l * n * m..(l + 1) * n * m]);
+            let (a, b) = (t.fs(l), t.fa(l));
             for r in 0..n {
                 for c in 0..m {
-                    self.sb[l * n * m + r * m + c] = (0..n).map(|x| self.s[r * n + x] * b[x * m + c]).sum();
+                    self.sb[l * n * m + r * m + c] = (0..n).map(|x| self.s[r * n + x] * b[(x, c)]).sum();
                 }
             }
             let g = &model.gradient[l * k..(l + 1) * k];
             for c in 0..m {
-                let bl: f64 = (0..n).map(|r| b[r * m + c] * self.lambda[r]).sum();
+                let bl: f64 = (0..n).map(|r| b[(r, c)] * self.lambda[r]).sum();
                 self.qp.linear[l * m + c] = g[n + c] + bl;
             }
             if l == 0 {
@@ -124,15 +128,15 @@ impl Condensed {
             // S_l = C^xx_l + A_lᵀ S_{l+1} A_l; λ_l = ĝ^x_l + A_lᵀ λ_{l+1}.
             for r in 0..n {
                 for c in 0..n {
-                    self.tmp[r * n + c] = (0..n).map(|x| self.s[r * n + x] * a[x * n + c]).sum();
+                    self.tmp[r * n + c] = (0..n).map(|x| self.s[r * n + x] * a[(x, c)]).sum();
                 }
             }
             for r in 0..n {
                 for c in 0..n {
-                    let v: f64 = (0..n).map(|x| a[x * n + r] * self.tmp[x * n + c]).sum();
+                    let v: f64 = (0..n).map(|x| a[(x, r)] * self.tmp[x * n + c]).sum();
                     self.s_next[r * n + c] = cxx[r * k + c] + v;
                 }
-                let v: f64 = (0..n).map(|x| a[x * n + r] * self.lambda[x]).sum();
+                let v: f64 = (0..n).map(|x| a[(x, r)] * self.lambda[x]).sum();
                 self.lambda_next[r] = g[r] + v;
             }
             std::mem::swap(&mut self.s, &mut self.s_next);
@@ -170,7 +174,7 @@ impl Condensed {
     /// The linear term in `u` (not `u - ū`), then the smoothness term.
     fn shift_and_smooth(&mut self, t: &Tube, rho: f64) {
         let big = self.dims.h * self.dims.m;
-        let plan = &t.actions[..big];
+        let plan = &t.actions()[..big];
         for r in 0..big {
             self.qp.linear[r] -= (0..big).map(|c| self.qp.hessian[r * big + c] * plan[c]).sum::<f64>();
         }
@@ -191,7 +195,7 @@ impl Condensed {
         let Dims { n, m, h } = self.dims;
         self.qp.clear_rows();
         for i in 1..=h {
-            let grad = &t.hs[(i - 1) * n..i * n];
+            let grad = t.hs(i - 1);
             let mut row = std::mem::take(&mut self.row);
             row.iter_mut().for_each(|v| *v = 0.0);
             for j in 0..i {
@@ -200,7 +204,7 @@ impl Condensed {
                     row[j * m + c] = (0..n).map(|r| grad[r] * g[r * m + c]).sum();
                 }
             }
-            self.qp.tightened(t.h[i - 1], z * t.sigma[i - 1], &row, &t.actions[..h * m]);
+            self.qp.tightened(t.h(i - 1), z * t.sigma(i - 1), &row, &t.actions()[..h * m]);
             self.row = row;
         }
     }

@@ -35,7 +35,7 @@ use crate::{Error, Result};
 use ccrl_core::dual_seed;
 use ccrl_core::policy::Policy;
 use ccrl_core::{Real, System};
-use faer::MatRef;
+use faer::{Mat, MatRef};
 use num_dual::Dual64;
 use serde::{Deserialize, Serialize};
 
@@ -164,8 +164,9 @@ struct StepBuffers {
     /// `∇h(x̄_{i+1}) S_{i+1}`, the tightened rows' coefficients of the
     /// action, `H_s x m` row-major.
     gains: Vec<f64>,
-    sens: Vec<f64>,
-    next_sens: Vec<f64>,
+    /// `S_i = ∂x̄_i/∂a`, `n x m`, and the next one.
+    sens: Mat<f64>,
+    next_sens: Mat<f64>,
     ds: Vec<Dual64>,
     da: Vec<Dual64>,
 }
@@ -228,8 +229,8 @@ impl<S: System, P: Policy, B: Backup> Shield<S, P, B> {
             warm: Vec::new(),
             tube,
             gains,
-            sens: vec![0.0; n * m],
-            next_sens: vec![0.0; n * m],
+            sens: Mat::zeros(n, m),
+            next_sens: Mat::zeros(n, m),
             ds: vec![Dual64::from(0.0); n],
             da: vec![Dual64::from(0.0); m],
         };
@@ -305,7 +306,7 @@ impl<S: System, P: Policy, B: Backup> Shield<S, P, B> {
         }
         dense.clear_rows();
         for i in 0..self.config.look_ahead {
-            dense.tightened(tube.h[i], z * tube.sigma[i], &gains[i * m..(i + 1) * m], &tube.actions[..m]);
+            dense.tightened(tube.h(i), z * tube.sigma(i), &gains[i * m..(i + 1) * m], tube.action(0));
         }
         warm.clear();
         dense.solve(self.core.system().action_bounds(), self.config.violation_penalty, 0.0, proposal, warm, 0)
@@ -314,11 +315,11 @@ impl<S: System, P: Policy, B: Backup> Shield<S, P, B> {
     /// The nominal trajectory: the clipped proposal, then the backup, with
     /// the backup's feedback gain by dual numbers.
     fn propagate(&self, s: &[f64], proposal: &[f64], step: &mut StepBuffers) {
-        let (n, m) = (self.core.system().state_dim(), self.core.system().action_dim());
+        let m = self.core.system().action_dim();
         let bounds = self.core.system().action_bounds();
         let StepBuffers { tube, ds, da, .. } = step;
         let backup = &self.backup;
-        tube.propagate(self.core.system(), s, |i, x, u, gain| {
+        tube.propagate(self.core.system(), s, |i, x, u, mut gain| {
             if i == 0 {
                 for k in 0..m {
                     u[k] = proposal[k].clamp(bounds.low()[k], bounds.high()[k]);
@@ -329,7 +330,7 @@ impl<S: System, P: Policy, B: Backup> Shield<S, P, B> {
             dual_seed::columns(ds, |j, seeded| {
                 backup.act(seeded, da);
                 for k in 0..m {
-                    gain[k * n + j] = da[k].eps;
+                    gain[(k, j)] = da[k].eps;
                     u[k] = da[k].re;
                 }
             });
@@ -341,20 +342,22 @@ impl<S: System, P: Policy, B: Backup> Shield<S, P, B> {
     fn sensitivities(&self, step: &mut StepBuffers) {
         let (n, m) = (self.core.system().state_dim(), self.core.system().action_dim());
         let StepBuffers { tube, gains, sens, next_sens, .. } = step;
-        sens.copy_from_slice(&tube.fa[..n * m]);
+        sens.copy_from(tube.fa(0));
+        // Loops, not faer products: the sums then run in the order of the
+        // results recorded before (and the matrices have a few entries).
         for i in 0..self.config.look_ahead {
             if i > 0 {
-                let closed = &tube.closed[i * n * n..(i + 1) * n * n];
+                let closed = tube.closed(i);
                 for r in 0..n {
                     for k in 0..m {
-                        next_sens[r * m + k] = (0..n).map(|c| closed[r * n + c] * sens[c * m + k]).sum();
+                        next_sens[(r, k)] = (0..n).map(|c| closed[(r, c)] * sens[(c, k)]).sum();
                     }
                 }
-                sens.copy_from_slice(next_sens);
+                std::mem::swap(sens, next_sens);
             }
-            let grad = &tube.hs[i * n..(i + 1) * n];
+            let grad = tube.hs(i);
             for k in 0..m {
-                gains[i * m + k] = (0..n).map(|r| grad[r] * sens[r * m + k]).sum();
+                gains[i * m + k] = (0..n).map(|r| grad[r] * sens[(r, k)]).sum();
             }
         }
     }
@@ -369,7 +372,7 @@ impl<S: System, P: Policy, B: Backup> Shield<S, P, B> {
         let z = self.tightening();
         let mut fixed_violation = false;
         for i in 0..self.config.look_ahead {
-            if tube.h[i] + z * tube.sigma[i] > 0.0 {
+            if tube.h(i) + z * tube.sigma(i) > 0.0 {
                 if gains[i * m..(i + 1) * m].iter().any(|&g| g != 0.0) {
                     return None;
                 }
@@ -389,8 +392,8 @@ impl<S: System, P: Policy, B: Backup> Shield<S, P, B> {
             w.set_linear(k, -2.0 * p);
         }
         for i in 0..self.config.look_ahead {
-            let terms = (0..m).map(|k| (k, gains[i * m + k], tube.actions[k]));
-            w.tightened(i, tube.h[i], tube.sigma[i], terms);
+            let terms = (0..m).map(|k| (k, gains[i * m + k], tube.action(0)[k]));
+            w.tightened(i, tube.h(i), tube.sigma(i), terms);
         }
         w.slacks_and_bounds(self.core.system().action_bounds(), self.config.violation_penalty);
     }

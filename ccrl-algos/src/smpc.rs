@@ -303,7 +303,7 @@ impl<S: System> Smpc<S> {
             };
             dense.build(tube, &model, self.tightening());
             let (bounds, prox) = (self.core.system().action_bounds(), dense.qp.prox_weight());
-            let start = &tube.actions[..plan.len()];
+            let start = &tube.actions()[..plan.len()];
             let settled = dense.qp.solve(bounds, self.config.violation_penalty, prox, start, hot.0, hot.1);
             if let Some(softened) = settled {
                 report.iterations = dense.qp.iterations();
@@ -364,8 +364,7 @@ impl<S: System> Smpc<S> {
         let StepBuffers { tube, model, stages, .. } = step;
         let mut discount = 1.0;
         for i in 0..h {
-            let x = &tube.states[i * n..(i + 1) * n];
-            let u = &tube.actions[i * m..(i + 1) * m];
+            let (x, u) = (tube.state(i), tube.action(i));
             model.expand(self.core.system(), x, u);
             let curvature = &mut stages.curvature[i * k * k..(i + 1) * k * k];
             for (d, &v) in curvature.iter_mut().zip(model.hessian.iter()) {
@@ -397,8 +396,9 @@ impl<S: System> Smpc<S> {
         self.write_objective(stages, w);
         self.write_dynamics(tube, w);
         for i in 1..=h {
-            let terms = (0..n).map(|j| (self.x(i, j), tube.hs[(i - 1) * n + j], tube.states[i * n + j]));
-            w.tightened(i - 1, tube.h[i - 1], tube.sigma[i - 1], terms);
+            let (grad, x) = (tube.hs(i - 1), tube.state(i));
+            let terms = (0..n).map(|j| (self.x(i, j), grad[j], x[j]));
+            w.tightened(i - 1, tube.h(i - 1), tube.sigma(i - 1), terms);
         }
         w.slacks_and_bounds(self.core.system().action_bounds(), self.config.violation_penalty);
     }
@@ -436,24 +436,26 @@ impl<S: System> Smpc<S> {
     fn write_dynamics(&self, t: &Tube, w: &mut RowWriter<'_>) {
         let (n, m, h) = self.dims();
         for i in 0..h {
+            let (a, b) = (t.fs(i), t.fa(i));
+            let (x, u, next) = (t.state(i), t.action(i), t.state(i + 1));
             for j in 0..n {
                 let row = i * n + j;
                 w.entry(row, self.x(i + 1, j), 1.0);
                 if i > 0 {
                     for l in 0..n {
-                        w.entry(row, self.x(i, l), -t.fs[i * n * n + j * n + l]);
+                        w.entry(row, self.x(i, l), -a[(j, l)]);
                     }
                 }
                 for c in 0..m {
-                    w.entry(row, self.u(i, c), -t.fa[i * n * m + j * m + c]);
+                    w.entry(row, self.u(i, c), -b[(j, c)]);
                 }
-                let mut c0 = t.states[(i + 1) * n + j];
+                let mut c0 = next[j];
                 for c in 0..m {
-                    c0 -= t.fa[i * n * m + j * m + c] * t.actions[i * m + c];
+                    c0 -= b[(j, c)] * u[c];
                 }
                 if i > 0 {
                     for l in 0..n {
-                        c0 -= t.fs[i * n * n + j * n + l] * t.states[i * n + l];
+                        c0 -= a[(j, l)] * x[l];
                     }
                 }
                 w.rhs(row, c0);

@@ -6,7 +6,7 @@ use ccrl_algos::online::OnlineController;
 use ccrl_algos::qp::{QpMethod, QpSettings};
 use ccrl_algos::shield::{ConstantBackup, Shield, ShieldConfig};
 use ccrl_algos::smpc::{Smpc, SmpcConfig};
-use ccrl_algos::tube::Tube;
+use ccrl_algos::tube::{noise_covariance, Tube};
 use ccrl_core::noise::normal_quantile;
 use ccrl_core::policy::Policy;
 use ccrl_core::rng::{stream, Purpose};
@@ -14,7 +14,7 @@ use ccrl_core::stats::{wilson_interval, Z_95};
 use ccrl_core::System;
 use ccrl_systems::linear::{HalfPlane, LinearGaussian, LinearGaussianParams, LinearReward};
 use ccrl_systems::CarFollowing;
-use faer::MatRef;
+use faer::{Mat, MatRef};
 use proptest::prelude::*;
 
 /// A 2-state plant with coupled, two-dimensional untruncated noise.
@@ -38,7 +38,7 @@ fn coupled_plant() -> LinearGaussian {
 fn tube_spread_is_the_exact_propagated_variance_of_a_linear_plant() {
     let plant = coupled_plant();
     let steps = 30;
-    let mut tube = Tube::new(&plant, steps, vec![1.0, 0.0, 0.0, 1.0]);
+    let mut tube = Tube::new(&plant, steps, Mat::identity(2, 2));
     tube.propagate(&plant, &[0.5, -0.2], |i, _x, u, _k| u[0] = 0.3 * (i as f64).sin());
     let a = [[0.9, 0.2], [-0.1, 1.0]];
     let d = [[0.3, 0.0], [0.1, 0.2]];
@@ -53,7 +53,7 @@ fn tube_spread_is_the_exact_propagated_variance_of_a_linear_plant() {
             }
         }
         let var: f64 = (0..2).map(|r| (0..2).map(|s| c[r] * cov[r][s] * c[s]).sum::<f64>()).sum();
-        let sigma = tube.sigma[i];
+        let sigma = tube.sigma(i);
         assert!((sigma - var.sqrt()).abs() < 1e-12 * var.sqrt().max(1.0), "step {i}: {sigma} vs {}", var.sqrt());
         let mut next = [[0.0; 2]; 2];
         for r in 0..2 {
@@ -73,7 +73,7 @@ fn tube_spread_matches_monte_carlo() {
     let plant = coupled_plant();
     let steps = 12;
     let plan: Vec<f64> = (0..steps).map(|i| 0.5 * (i as f64 * 0.7).cos()).collect();
-    let mut tube = Tube::new(&plant, steps, plant.noise_covariance().unwrap());
+    let mut tube = Tube::new(&plant, steps, noise_covariance(&plant));
     tube.propagate(&plant, &[0.5, -0.2], |i, _x, u, _k| u[0] = plan[i]);
     let samples = 20_000;
     let mut rng = stream(4, Purpose::Other, 0, 0);
@@ -93,8 +93,8 @@ fn tube_spread_matches_monte_carlo() {
     for i in 0..steps {
         let mean = sum[i] / samples as f64;
         let sd = (sq[i] / samples as f64 - mean * mean).sqrt();
-        assert!((sd / tube.sigma[i] - 1.0).abs() < 0.05, "step {i}: MC {sd} vs tube {}", tube.sigma[i]);
-        assert!((mean - tube.h[i]).abs() < 5.0 * sd / (samples as f64).sqrt() + 1e-12, "step {i}: mean");
+        assert!((sd / tube.sigma(i) - 1.0).abs() < 0.05, "step {i}: MC {sd} vs tube {}", tube.sigma(i));
+        assert!((mean - tube.h(i)).abs() < 5.0 * sd / (samples as f64).sqrt() + 1e-12, "step {i}: mean");
     }
 }
 

@@ -5,13 +5,14 @@ use super::tightening::Tightening;
 use crate::controller_stats::{ControllerStats, StepCounters};
 use crate::tube::{noise_covariance, Tube};
 use ccrl_core::System;
+use faer::Mat;
 
 /// The shared state of an online controller of plant `S`.
 #[derive(Debug)]
 pub struct OnlineCore<S> {
     system: S,
     tightening: Tightening,
-    noise_cov: Vec<f64>,
+    noise_cov: Mat<f64>,
     counters: StepCounters,
 }
 
