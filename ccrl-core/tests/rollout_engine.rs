@@ -16,9 +16,12 @@ use ccrl_core::scalar::Precision;
 use ccrl_core::{Real, System};
 use rand::{Rng, RngExt};
 
-/// A nonlinear two-state plant.
+/// A nonlinear two-state plant, or (`linear`) its counterpart with affine
+/// dynamics and constraint, declaring whichever parts a test asks for.
 struct Swing {
     bounds: ActionBounds,
+    linear: bool,
+    declared: AffineParts,
 }
 
 impl System for Swing {
@@ -35,49 +38,19 @@ impl System for Swing {
         &self.bounds
     }
     fn step<D: Real>(&self, s: &[D], a: &[D], xi: &[D], next: &mut [D]) {
+        let pull = if self.linear { s[0] * 0.05 } else { s[0].sin() * 0.1 };
         next[0] = s[0] + s[1] * 0.1;
-        next[1] = s[1] * 0.95 - s[0].sin() * 0.1 + a[0] * 0.1 + xi[0] * 0.03;
+        next[1] = s[1] * 0.95 - pull + a[0] * 0.1 + xi[0] * 0.03;
     }
     fn reward<D: Real>(&self, s: &[D], a: &[D]) -> D {
         -(s[0] * s[0]) - a[0] * a[0] * 0.1
     }
     fn constraint<D: Real>(&self, s: &[D]) -> D {
-        s[0] * s[1] - 0.2
-    }
-    fn sample_noise<R: Rng + ?Sized>(&self, rng: &mut R, xi: &mut [f64]) {
-        xi[0] = standard_normal(rng);
-    }
-}
-
-/// A cart with affine dynamics and constraint but a quadratic reward,
-/// declaring whichever parts the test asks for.
-struct Cart {
-    bounds: ActionBounds,
-    declared: AffineParts,
-}
-
-impl System for Cart {
-    fn state_dim(&self) -> usize {
-        2
-    }
-    fn action_dim(&self) -> usize {
-        1
-    }
-    fn noise_dim(&self) -> usize {
-        1
-    }
-    fn action_bounds(&self) -> &ActionBounds {
-        &self.bounds
-    }
-    fn step<D: Real>(&self, s: &[D], a: &[D], xi: &[D], next: &mut [D]) {
-        next[0] = s[0] + s[1] * 0.1;
-        next[1] = s[1] * 0.9 - s[0] * 0.05 + a[0] * 0.1 + xi[0] * 0.03;
-    }
-    fn reward<D: Real>(&self, s: &[D], a: &[D]) -> D {
-        -(s[0] * s[0]) - a[0] * a[0] * 0.1
-    }
-    fn constraint<D: Real>(&self, s: &[D]) -> D {
-        s[0] * 0.5 + s[1] - 0.2
+        if self.linear {
+            s[0] * 0.5 + s[1] - 0.2
+        } else {
+            s[0] * s[1] - 0.2
+        }
     }
     fn sample_noise<R: Rng + ?Sized>(&self, rng: &mut R, xi: &mut [f64]) {
         xi[0] = standard_normal(rng);
@@ -145,20 +118,15 @@ impl Objective for Linear {
 const BETA: f64 = 0.7;
 
 fn setup() -> (Swing, InitialDistribution, Actor) {
-    let sys = Swing { bounds: ActionBounds::new(vec![-1.0], vec![1.0]).unwrap() };
+    let sys =
+        Swing { bounds: ActionBounds::new(vec![-1.0], vec![1.0]).unwrap(), linear: false, declared: AffineParts::NONE };
     let init = InitialDistribution::UniformBox { low: vec![-0.5, -0.5], high: vec![0.5, 0.5] };
     let mut rng = stream(2, Purpose::Init, 0, 0);
     let actor = Actor::new(Mlp::new(&[2, 6, 1], Activation::Tanh, &mut rng).unwrap(), sys.bounds.clone()).unwrap();
     (sys, init, actor)
 }
 
-fn run<S: System>(
-    sys: &S,
-    init: &InitialDistribution,
-    actor: &Actor,
-    storage: Storage,
-    grad: bool,
-) -> RolloutRun<(f64, f64)> {
+fn run(sys: &Swing, init: &InitialDistribution, actor: &Actor, storage: Storage, grad: bool) -> RolloutRun<(f64, f64)> {
     let sizes = RolloutSettings { trajectories: 11, horizon: 9, chunk_size: 3, precision: Precision::F64 };
     let objective = Linear { rho: 0.9, trajectories: sizes.trajectories };
     let mut engine = Rollout::new(sys, init, sizes).unwrap();
@@ -199,7 +167,7 @@ fn recomputed_forward_passes_give_the_stored_results() {
 #[test]
 fn declared_affine_parts_give_the_same_gradient_bit_for_bit() {
     let (_, init, actor) = setup();
-    let cart = |declared| Cart { bounds: ActionBounds::new(vec![-1.0], vec![1.0]).unwrap(), declared };
+    let cart = |declared| Swing { bounds: ActionBounds::new(vec![-1.0], vec![1.0]).unwrap(), linear: true, declared };
     let reference = run(&cart(AffineParts::NONE), &init, &actor, Storage::Stored, true);
     assert!(reference.gradients[0].iter().any(|g| g.abs() > 1e-3), "the gradient is not trivially zero");
     let honest = [
