@@ -16,10 +16,12 @@
 //! - **the critic fitted along the trajectories**
 //!   ([`CriticStates::Every`]), so that its value at `s_N`, which the
 //!   actor's objective reads, is fitted rather than extrapolated;
-//! - **a larger actor learning rate** (1e-3 decaying to 5e-5): Adam moves
-//!   each weight by about the learning rate per step, so the paper's
+//! - **a larger actor learning rate** (1e-3 falling linearly to 5e-5): Adam
+//!   moves each weight by about the learning rate per step, so the paper's
 //!   schedule lets a weight travel only about 0.1 in 1000 iterations, too
-//!   little for the stiff feedback a tight chance constraint needs;
+//!   little for the stiff feedback a tight chance constraint needs; a
+//!   linear fall travels about 1.05 and still ends with small, settling
+//!   steps;
 //! - **twice the iterations on half the trajectories** (2000 at M = 4096,
 //!   the same number of simulated trajectories as the paper's 1000 at
 //!   8192): the actor's steps, not the gradient's precision, limit how far
@@ -82,7 +84,7 @@ pub struct CcacPiConfig {
     /// Stride of the critic's fitted states (default 8).
     #[serde(default = "defaults::critic_stride")]
     pub critic_stride: usize,
-    /// Actor learning rate (default 1e-3 decaying to 5e-5 over 2000).
+    /// Actor learning rate (default 1e-3 falling linearly to 5e-5 over 2000).
     #[serde(default = "defaults::actor_lr")]
     pub actor_lr: Schedule,
     /// Critic learning rate (default 2e-4).
@@ -118,7 +120,7 @@ mod defaults {
         8
     }
     pub fn actor_lr() -> Schedule {
-        Schedule::Exponential { start: 1e-3, end: 5e-5, iterations: 2000 }
+        Schedule::Linear { start: 1e-3, end: 5e-5, iterations: 2000 }
     }
     pub fn critic_lr() -> Schedule {
         Schedule::Constant(2e-4)
