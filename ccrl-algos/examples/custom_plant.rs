@@ -84,6 +84,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         actor_lr: Schedule::Exponential { start: 1e-3, end: 1e-4, iterations: 300 },
         critic_lr: Schedule::Constant(1e-3),
         stop: StopRule::iterations(300),
+        policy_average: 0.0,
     };
     let trainer = Ccac::new(&room, &initial, config.clone(), 0)?;
     let outcome = Executor::new(trainer, config.stop.clone()).run()?;

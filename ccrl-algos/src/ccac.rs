@@ -101,6 +101,17 @@ pub struct CcacConfig {
     pub critic_lr: Schedule,
     /// When to stop.
     pub stop: StopRule,
+    /// The policy a run returns is the mean of the actor's weights over
+    /// this fraction of the iteration budget, at its end (0: the last
+    /// iterate). Each late step, steered by a noisy estimate of `p_s`,
+    /// moves the policy's safety a little; the mean of the last iterates
+    /// has about their mean safety, where the last iterate has one draw.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub policy_average: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 fn default_chunk_size() -> usize {
@@ -141,7 +152,19 @@ impl CcacConfig {
                 ccrl_core::Error::Config(e) => Error::Config(e),
                 other => other.into(),
             })?;
+        if !(0.0..1.0).contains(&self.policy_average) {
+            return Err(Error::out_of_range(
+                format!("{field}.policy_average"),
+                format!("must lie in [0, 1), got {}", self.policy_average),
+            ));
+        }
         self.stop.validate(&format!("{field}.stop"))
+    }
+
+    /// The first iteration whose weights enter the returned policy's mean.
+    fn average_from(&self) -> u64 {
+        let budget = self.stop.max_iterations as f64;
+        (budget - (self.policy_average * budget).round()) as u64
     }
 
     /// The rollout's sizes.
@@ -182,6 +205,10 @@ pub struct CcacState {
     /// than the latest iteration (`estimate_error`).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub safety: Option<SafetyAverage>,
+    /// The mean of the actor's weights so far over the averaging window
+    /// (`policy_average`), and how many iterates it holds.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub average: Option<(Actor, u64)>,
 }
 
 /// The CCAC trainer on system `S`.
@@ -196,6 +223,7 @@ pub struct Ccac<'a, S: System> {
     iteration: u64,
     multiplier: f64,
     safety: SafetyAverage,
+    average: Option<(Actor, u64)>,
     step: Vec<f64>,
     previous: Vec<f64>,
     name: String,
@@ -246,6 +274,7 @@ impl<'a, S: System> Ccac<'a, S> {
             iteration: 0,
             multiplier: 0.0,
             safety: SafetyAverage::default(),
+            average: None,
             step: vec![0.0; pa],
             previous: Vec::with_capacity(pa.max(pc)),
             name,
@@ -297,6 +326,13 @@ impl<'a, S: System> Ccac<'a, S> {
         trainer.iteration = state.iteration;
         trainer.multiplier = state.multiplier;
         trainer.safety = state.safety.unwrap_or_default();
+        if let Some((avg, count)) = state.average {
+            let avg = avg.validate()?;
+            if avg.net.sizes() != trainer.actor.net.sizes() {
+                return Err(Error::mismatch("checkpoint", "its averaged policy does not match the actor"));
+            }
+            trainer.average = Some((avg, count));
+        }
         Ok(trainer)
     }
 
@@ -310,6 +346,7 @@ impl<'a, S: System> Ccac<'a, S> {
             iteration: self.iteration,
             multiplier: self.multiplier,
             safety: self.averages().then_some(self.safety),
+            average: self.average.clone(),
         }
     }
 
@@ -319,9 +356,29 @@ impl<'a, S: System> Ccac<'a, S> {
         self.config.penalty.averaging(self.config.delta, self.config.trajectories) < 1.0
     }
 
-    /// The current policy.
+    /// The current policy: the latest iterate.
     pub fn actor(&self) -> &Actor {
         &self.actor
+    }
+
+    /// The policy the run returns: the mean of the iterates over the
+    /// averaging window once it has begun (`policy_average`), else the
+    /// latest iterate.
+    pub fn returned_policy(&self) -> &Actor {
+        self.average.as_ref().map_or(&self.actor, |(avg, _)| avg)
+    }
+
+    /// Adds the latest iterate to the mean of the averaging window.
+    fn accumulate_average(&mut self) {
+        if self.config.policy_average == 0.0 || self.iteration <= self.config.average_from() {
+            return;
+        }
+        let (avg, count) = self.average.get_or_insert_with(|| (self.actor.clone(), 0));
+        *count += 1;
+        let weight = 1.0 / *count as f64;
+        for (a, p) in avg.net.params_mut().iter_mut().zip(self.actor.net.params()) {
+            *a += weight * (p - *a);
+        }
     }
 
     /// The current critic.
@@ -408,6 +465,7 @@ impl<S: System> Trainer for Ccac<'_, S> {
         check_finite(k, "actor parameters", self.actor.net.params())?;
         check_finite(k, "critic parameters", self.critic.net.params())?;
         self.iteration += 1;
+        self.accumulate_average();
         self.multiplier = penalty.advance(lambda, delta, estimate(p_s));
         self.safety = average.with(alpha, p_s);
         let mut values = named(&[

@@ -93,6 +93,10 @@ pub struct CcacPiConfig {
     /// When to stop (default 2000 iterations).
     #[serde(default = "defaults::stop")]
     pub stop: StopRule,
+    /// Fraction of the budget, at its end, over which the returned policy
+    /// averages the actor's weights (default 0: the last iterate).
+    #[serde(default)]
+    pub policy_average: f64,
 }
 
 mod defaults {
@@ -150,6 +154,7 @@ impl CcacPiConfig {
             actor_lr: defaults::actor_lr(),
             critic_lr: defaults::critic_lr(),
             stop: defaults::stop(),
+            policy_average: 0.0,
         }
     }
 }
@@ -177,6 +182,7 @@ impl From<CcacPiConfig> for CcacConfig {
             actor_lr: p.actor_lr,
             critic_lr: p.critic_lr,
             stop: p.stop,
+            policy_average: p.policy_average,
         }
     }
 }

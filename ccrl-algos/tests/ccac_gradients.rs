@@ -267,3 +267,37 @@ fn recomputed_forward_passes_give_the_stored_results() {
         assert_eq!(stored, run(Storage::Auto, 2));
     }
 }
+
+/// With `policy_average`, the policy a run returns is the mean of the
+/// iterates in the window at the end of the budget, and the latest
+/// iterate before the window opens.
+#[test]
+fn the_returned_policy_is_the_mean_of_the_last_iterates() {
+    use ccrl_algos::ccac::Ccac;
+    use ccrl_algos::ccac_pi::CcacPiConfig;
+    use ccrl_algos::executor::StopRule;
+    use ccrl_algos::trainer::Trainer;
+    let sys = Wobbly { bounds: ActionBounds::new(vec![-2.0], vec![1.5]).unwrap() };
+    let init = InitialDistribution::UniformBox { low: vec![-0.5, -0.5], high: vec![0.5, 0.5] };
+    let mut preset = CcacPiConfig::new(0.1);
+    (preset.trajectories, preset.horizon, preset.chunk_size) = (64, 10, 32);
+    preset.stop = StopRule::iterations(6);
+    preset.policy_average = 0.5;
+    let mut trainer = Ccac::new(&sys, &init, preset.into(), 3).unwrap();
+    let mut iterates = Vec::new();
+    for k in 1..=6 {
+        trainer.next_iter().unwrap();
+        iterates.push(trainer.actor().net.params().to_vec());
+        if k <= 3 {
+            assert_eq!(trainer.returned_policy().net.params(), trainer.actor().net.params(), "iteration {k}");
+        }
+    }
+    let returned = trainer.returned_policy().net.params();
+    let mut moved = 0.0f64;
+    for (j, r) in returned.iter().enumerate() {
+        let mean = (iterates[3][j] + iterates[4][j] + iterates[5][j]) / 3.0;
+        assert!((r - mean).abs() < 1e-12 * mean.abs().max(1.0), "weight {j}: {r} against {mean}");
+        moved = moved.max((iterates[5][j] - iterates[3][j]).abs());
+    }
+    assert!(moved > 1e-5, "the iterates differ, so the mean is not trivially the last one");
+}

@@ -36,8 +36,9 @@ const EXPERIMENT: &str = r#"(
 )"#;
 
 /// The same run with CCAC-PI, whose multiplier, its average of `p_s`
-/// (about seven iterations at this `estimate_error`) and standardised
-/// networks must survive a checkpoint too.
+/// (about seven iterations at this `estimate_error`), the mean of its last
+/// 300 iterates (`policy_average`) and standardised networks must survive
+/// a checkpoint too.
 const PRESET: &str = r#"(
     name: "resumable_pi",
     seed: 3,
@@ -46,6 +47,7 @@ const PRESET: &str = r#"(
     algorithm: CcacPi((
         delta: 0.1, trajectories: 512, horizon: 30, chunk_size: 64, critic_stride: 5,
         multiplier: (estimate_error: Some(0.05)),
+        policy_average: 0.75,
         actor: (hidden: [32, 32], activation: Relu), critic: (hidden: [32, 32], activation: Relu),
         actor_lr: Exponential(start: 1e-3, end: 1e-4, iterations: 400),
         stop: (max_iterations: 400),

@@ -116,7 +116,7 @@ impl<S: System> MethodTrainer for Ccac<'_, S> {
         self.state()
     }
     fn policy(&self) -> &Actor {
-        self.actor()
+        self.returned_policy()
     }
     fn extras(&self) -> Result<Vec<(&'static str, String)>> {
         Ok(vec![("critic.json", to_json(self.critic())?)])
