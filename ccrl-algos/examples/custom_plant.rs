@@ -85,6 +85,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         critic_lr: Schedule::Constant(1e-3),
         stop: StopRule::iterations(300),
         policy_average: 0.0,
+        eta_distance: None,
     };
     let trainer = Ccac::new(&room, &initial, config.clone(), 0)?;
     let outcome = Executor::new(trainer, config.stop.clone()).run()?;

@@ -56,8 +56,14 @@ pub struct CcacConfig {
     pub chunk_size: usize,
     /// Discount factor (paper: 0.98).
     pub gamma: f64,
-    /// Sigmoid sharpness of the smoothed cost (paper: 10).
+    /// Sigmoid sharpness of the smoothed cost (paper: 10), in `1 / h`.
+    /// Ignored when `eta_distance` is set.
     pub eta: f64,
+    /// The sharpness in the plant's own scale: when set to `c`, the trainer
+    /// uses `eta = c / |h(s̄_0)|`, one over the mean initial state's
+    /// distance from the boundary ([`crate::sharpness`]).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub eta_distance: Option<f64>,
     /// Number type of the actor's batched passes in the rollout (`F32`
     /// about halves the time; the plant, adjoint and weights stay f64).
     #[serde(default)]
@@ -152,6 +158,11 @@ impl CcacConfig {
                 ccrl_core::Error::Config(e) => Error::Config(e),
                 other => other.into(),
             })?;
+        if let Some(c) = self.eta_distance {
+            if !(c.is_finite() && c > 0.0) {
+                return Err(Error::out_of_range(format!("{field}.eta_distance"), format!("must be positive, got {c}")));
+            }
+        }
         if !(0.0..1.0).contains(&self.policy_average) {
             return Err(Error::out_of_range(
                 format!("{field}.policy_average"),
@@ -159,6 +170,14 @@ impl CcacConfig {
             ));
         }
         self.stop.validate(&format!("{field}.stop"))
+    }
+
+    /// The configuration with `eta` set from `eta_distance`, if that is set.
+    fn with_plant_sharpness<S: System>(mut self, system: &S, initial: &InitialDistribution) -> Result<Self> {
+        if let Some(c) = self.eta_distance {
+            self.eta = crate::sharpness::eta_from_distance(c, system, initial)?;
+        }
+        Ok(self)
     }
 
     /// The first iteration whose weights enter the returned policy's mean.
@@ -258,6 +277,7 @@ impl<'a, S: System> Ccac<'a, S> {
         critic: Critic,
     ) -> Result<Self> {
         config.validate("algorithm")?;
+        let config = config.with_plant_sharpness(system, initial)?;
         let mut rollout = CcacRollout::new(system, initial, config.rollout_settings(), config.objective_settings())?;
         rollout.set_storage(config.storage);
         rollout.check_memory(&actor, &critic)?;

@@ -60,9 +60,15 @@ pub struct CcacPiConfig {
     /// Discount factor (default 0.98).
     #[serde(default = "defaults::gamma")]
     pub gamma: f64,
-    /// Sigmoid sharpness of the smoothed cost (default 10).
-    #[serde(default = "defaults::eta")]
-    pub eta: f64,
+    /// Sigmoid sharpness of the smoothed cost in `1 / h`, when it is
+    /// fixed; by default it is set from `eta_distance`.
+    #[serde(default, with = "plain_option", skip_serializing_if = "Option::is_none")]
+    pub eta: Option<f64>,
+    /// The sharpness times the mean initial state's distance from the
+    /// boundary, `|h(s̄_0)|` (default 120; [`crate::sharpness`]), used when
+    /// `eta` is not given.
+    #[serde(default = "defaults::eta_distance")]
+    pub eta_distance: f64,
     /// Number type of the actor's batched passes (default `F32`).
     #[serde(default = "defaults::precision")]
     pub precision: Precision,
@@ -94,8 +100,8 @@ pub struct CcacPiConfig {
     #[serde(default = "defaults::stop")]
     pub stop: StopRule,
     /// Fraction of the budget, at its end, over which the returned policy
-    /// averages the actor's weights (default 0: the last iterate).
-    #[serde(default)]
+    /// averages the actor's weights (default 0.1).
+    #[serde(default = "defaults::policy_average")]
     pub policy_average: f64,
 }
 
@@ -114,8 +120,11 @@ mod defaults {
     pub fn gamma() -> f64 {
         0.98
     }
-    pub fn eta() -> f64 {
-        10.0
+    pub fn eta_distance() -> f64 {
+        120.0
+    }
+    pub fn policy_average() -> f64 {
+        0.1
     }
     pub fn precision() -> Precision {
         Precision::F32
@@ -143,7 +152,8 @@ impl CcacPiConfig {
             horizon: defaults::horizon(),
             chunk_size: defaults::chunk_size(),
             gamma: defaults::gamma(),
-            eta: defaults::eta(),
+            eta: None,
+            eta_distance: defaults::eta_distance(),
             precision: defaults::precision(),
             multiplier: PiLagrangian::default(),
             actor: NetworkConfig::default(),
@@ -154,7 +164,7 @@ impl CcacPiConfig {
             actor_lr: defaults::actor_lr(),
             critic_lr: defaults::critic_lr(),
             stop: defaults::stop(),
-            policy_average: 0.0,
+            policy_average: defaults::policy_average(),
         }
     }
 }
@@ -168,7 +178,10 @@ impl From<CcacPiConfig> for CcacConfig {
             horizon: p.horizon,
             chunk_size: p.chunk_size,
             gamma: p.gamma,
-            eta: p.eta,
+            // The paper's eta stands in the full form when the preset's is
+            // measured from the plant; `eta_distance` then overrides it.
+            eta: p.eta.unwrap_or(10.0),
+            eta_distance: if p.eta.is_some() { None } else { Some(p.eta_distance) },
             precision: p.precision,
             penalty: PenaltyRule::Lagrangian(p.multiplier),
             weighting: Weighting::Unit,
@@ -187,6 +200,23 @@ impl From<CcacPiConfig> for CcacConfig {
     }
 }
 
+/// `eta` as a plain number in experiment files (`eta: 30.0`), not as
+/// RON's `Some(30.0)`.
+mod plain_option {
+    use serde::{Deserialize, Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(value: &Option<f64>, s: S) -> Result<S::Ok, S::Error> {
+        match value {
+            Some(v) => s.serialize_f64(*v),
+            None => s.serialize_none(),
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Option<f64>, D::Error> {
+        f64::deserialize(d).map(Some)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -202,5 +232,21 @@ mod tests {
         let p: CcacPiConfig = ron::from_str("(delta: 0.01, horizon: 40, critic_stride: 4)").unwrap();
         assert_eq!((p.horizon, p.critic_stride, p.trajectories), (40, 4, 4096));
         assert!(ron::from_str::<CcacPiConfig>("(delta: 0.1, weighting: Raw)").is_err());
+    }
+
+    #[test]
+    fn eta_is_measured_from_the_plant_unless_it_is_given() {
+        let measured = CcacConfig::from(CcacPiConfig::new(0.1));
+        assert_eq!(measured.eta_distance, Some(120.0));
+        let p: CcacPiConfig = ron::from_str("(delta: 0.1, eta: 30.0)").unwrap();
+        assert_eq!(p.eta, Some(30.0));
+        let fixed = CcacConfig::from(p.clone());
+        assert_eq!((fixed.eta, fixed.eta_distance), (30.0, None));
+        // A saved preset reads back as it was written.
+        let text = ron::to_string(&p).unwrap();
+        assert!(text.contains("eta:30.0"), "{text}");
+        assert_eq!(ron::from_str::<CcacPiConfig>(&text).unwrap(), p);
+        let default = CcacPiConfig::new(0.1);
+        assert_eq!(ron::from_str::<CcacPiConfig>(&ron::to_string(&default).unwrap()).unwrap(), default);
     }
 }

@@ -49,6 +49,7 @@ pub mod penalty;
 pub mod qp;
 pub mod record;
 pub mod reward_model;
+pub mod sharpness;
 pub mod shield;
 pub mod smpc;
 pub mod trainer;

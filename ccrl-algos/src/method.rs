@@ -48,6 +48,9 @@ pub struct CheckSetup {
     pub trajectories: usize,
     /// Sigmoid sharpness of the smoothed cost.
     pub eta: f64,
+    /// When set, `eta` is this multiple of one over the spread of `h`
+    /// ([`crate::sharpness`]) instead.
+    pub eta_distance: Option<f64>,
     /// What the smoothed cost counts.
     pub cost: ConstraintCost,
 }

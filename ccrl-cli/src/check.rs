@@ -10,6 +10,7 @@ use ccrl_algos::ccac_objective::{CriticStates, ObjectiveSettings};
 use ccrl_algos::ccac_rollout::CcacRollout;
 use ccrl_algos::method::CheckSetup;
 use ccrl_algos::network::NetworkConfig;
+use ccrl_algos::sharpness::boundary_distance;
 use ccrl_core::activation::Activation;
 use ccrl_core::check::{check_affine, check_jacobians, sample_points, CheckItem};
 use ccrl_core::policy::{Actor, Critic};
@@ -65,7 +66,7 @@ pub(crate) fn check_on<S: Plant>(
     directions: usize,
 ) -> Result<CheckOutcome> {
     let info = config.algorithm.info();
-    let CheckSetup { actor: actor_net, critic: critic_net, trajectories, eta, cost } = info.check_setup();
+    let CheckSetup { actor: actor_net, critic: critic_net, trajectories, eta, eta_distance, cost } = info.check_setup();
     let (horizon, gamma) = (info.horizon(), info.gamma());
     let (n, m) = (system.state_dim(), system.action_dim());
     // Networks of the experiment's shapes but with tanh activations: the
@@ -82,6 +83,17 @@ pub(crate) fn check_on<S: Plant>(
         system.noise_dim()
     );
 
+    let eta = match eta_distance {
+        Some(c) => {
+            let distance = boundary_distance(system, &config.initial)?;
+            println!(
+                "sharpness: eta = {} ({c} / {distance}, the mean initial state's distance from h = 0)",
+                c / distance
+            );
+            c / distance
+        }
+        None => eta,
+    };
     let points = sample_points(system, &config.initial, &actor, samples, config.seed)?;
     let mut items: Vec<(CheckItem, f64)> =
         check_jacobians(system, &points).into_iter().map(|i| (i, JACOBIAN_TOLERANCE)).collect();

@@ -30,6 +30,7 @@ impl CcacMethod {
             critic: config.critic.clone(),
             trajectories: config.trajectories,
             eta: config.eta,
+            eta_distance: config.eta_distance,
             cost: config.cost,
         }
     }

@@ -47,6 +47,7 @@ impl MethodInfo for MfpdMethod {
             critic: self.config.value.clone(),
             trajectories: self.config.trajectories,
             eta: CHECK_ETA,
+            eta_distance: None,
             cost: Default::default(),
         }
     }

@@ -44,7 +44,14 @@ impl MethodInfo for SmpcMethod {
     /// with networks of the default shape.
     fn check_setup(&self) -> CheckSetup {
         let net = NetworkConfig { hidden: vec![64, 64], activation: Activation::Tanh };
-        CheckSetup { actor: net.clone(), critic: net, trajectories: 256, eta: CHECK_ETA, cost: Default::default() }
+        CheckSetup {
+            actor: net.clone(),
+            critic: net,
+            trajectories: 256,
+            eta: CHECK_ETA,
+            eta_distance: None,
+            cost: Default::default(),
+        }
     }
 }
 
