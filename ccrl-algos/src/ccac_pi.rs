@@ -1,7 +1,7 @@
 //! CCAC-PI: CCAC with the changes that make it land on its target and earn
 //! more on plants nobody tuned it for, as one preset.
 //!
-//! It is the paper's trainer ([`crate::ccac::Ccac`]) with five settings
+//! It is the paper's trainer ([`crate::ccac::Ccac`]) with seven settings
 //! changed, each for a measured reason (`docs/ccac.md`):
 //!
 //! - **standardised inputs** ([`InputScaling::Standardized`]): the actor and
@@ -25,7 +25,17 @@
 //! - **twice the iterations on half the trajectories** (2000 at M = 4096,
 //!   the same number of simulated trajectories as the paper's 1000 at
 //!   8192): the actor's steps, not the gradient's precision, limit how far
-//!   it gets.
+//!   it gets;
+//! - **a sigmoid scaled to the plant** (`eta = 120 / |h(s̄_0)|`,
+//!   [`crate::sharpness`]): the paper's `eta = 10` is in the units of
+//!   `1 / h`; scaled by the mean start's distance from the boundary it is
+//!   the same on every plant and in every unit, and on car-following
+//!   (4 m from the boundary) it is 30, where the per-step sigmoids of
+//!   trajectories that keep a safe margin no longer outweigh `delta`;
+//! - **the returned policy is the mean of the last 10% of the iterates**
+//!   (`policy_average`): each late step, steered by an estimate of `p_s`
+//!   whose error is about half of `delta` at 99.9%, moves the last
+//!   iterate's safety; their mean has about their mean safety.
 //!
 //! Every other setting defaults to the paper's, and every field can still
 //! be set. An experiment file needs only `CcacPi((delta: 0.1))`.
