@@ -114,10 +114,28 @@ pub struct DenseQp {
     multipliers: Vec<f64>,
     iterations: u32,
     rounds: u32,
+    /// The `G + prox I` whose `J` is in `base_j` (empty before the first
+    /// factorisation): on a linear plant `G` is the same at every step.
+    factored: Vec<f64>,
+    factored_prox: f64,
+    base_j: Vec<f64>,
 }
 
+/// `aᵀ b` over the shorter length. Eight partial sums let the compiler
+/// vectorise it (a plain `sum` keeps the sequential order and cannot be):
+/// the dot products are most of the method's work.
 fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
+    let len = a.len().min(b.len());
+    let (a, b) = (&a[..len], &b[..len]);
+    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
+    let tail: f64 = ca.remainder().iter().zip(cb.remainder()).map(|(x, y)| x * y).sum();
+    let mut acc = [0.0f64; 8];
+    for (x, y) in ca.zip(cb) {
+        for k in 0..8 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
 }
 
 /// Feasibility tolerance of a constraint, relative to its scale.
@@ -148,6 +166,9 @@ impl DenseQp {
             multipliers: Vec::new(),
             iterations: 0,
             rounds: 0,
+            factored: Vec::new(),
+            factored_prox: 0.0,
+            base_j: vec![0.0; n * n],
         }
     }
 
@@ -237,8 +258,8 @@ impl DenseQp {
             }
             self.normal_in_j(problem, i);
             let q = self.active.len();
-            let free: f64 = self.d[q..].iter().map(|v| v * v).sum();
-            let all: f64 = self.d.iter().map(|v| v * v).sum();
+            let free = dot(&self.d[q..], &self.d[q..]);
+            let all = dot(&self.d, &self.d);
             if free > 1e-14 * all {
                 self.u.push(0.0);
                 self.push(i);
@@ -346,7 +367,7 @@ impl DenseQp {
                 }
             }
             // Full (primal) step: to the constraint's boundary.
-            let zz: f64 = self.z.iter().map(|v| v * v).sum();
+            let zz = dot(&self.z, &self.z);
             let zn = problem.normal_dot(p, &self.z);
             let t2 = if zz > 1e-24 && zn > 0.0 { -problem.slack(p, &self.x) / zn } else { f64::INFINITY };
             let t = t1.min(t2);
@@ -419,11 +440,11 @@ impl DenseQp {
     fn push(&mut self, p: usize) {
         let (n, q) = (self.n, self.active.len());
         let tail = &mut self.d[q..];
-        let norm = tail.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let norm = dot(tail, tail).sqrt();
         if tail.len() > 1 && norm > 0.0 {
             let alpha = if tail[0] > 0.0 { -norm } else { norm };
             tail[0] -= alpha;
-            let beta: f64 = tail.iter().map(|v| v * v).sum();
+            let beta = dot(tail, tail);
             if beta > 0.0 {
                 for r in 0..n {
                     let row = &mut self.j[r * n + q..(r + 1) * n];
@@ -474,45 +495,62 @@ impl DenseQp {
     }
 
     /// `G + prox I = L Lᵀ`, then `J = L⁻ᵀ`; false if that is not positive
-    /// definite.
+    /// definite. The last `J` is reused when `G` and `prox` are unchanged.
     fn factor(&mut self, g: &[f64], prox: f64) -> bool {
+        self.r.iter_mut().for_each(|v| *v = 0.0);
+        if prox == self.factored_prox && self.factored.as_slice() == g {
+            self.j.copy_from_slice(&self.base_j);
+            return true;
+        }
+        self.factored.clear();
+        if !self.cholesky(g, prox) {
+            return false;
+        }
+        self.invert_factor();
+        self.r.iter_mut().for_each(|v| *v = 0.0);
+        self.base_j.copy_from_slice(&self.j);
+        self.factored.extend_from_slice(g);
+        self.factored_prox = prox;
+        true
+    }
+
+    /// `G + prox I = L Lᵀ` into `r` (lower triangle, row-major), by rows
+    /// so that every inner product runs over contiguous entries.
+    fn cholesky(&mut self, g: &[f64], prox: f64) -> bool {
         let n = self.n;
         let l = &mut self.r;
-        l.iter_mut().for_each(|v| *v = 0.0);
-        for c in 0..n {
-            let mut diag = g[c * n + c] + prox;
-            for k in 0..c {
-                diag -= l[c * n + k] * l[c * n + k];
-            }
-            if !(diag > 0.0 && diag.is_finite()) {
-                return false;
-            }
-            let diag = diag.sqrt();
-            l[c * n + c] = diag;
-            for r in c + 1..n {
-                let mut v = g[r * n + c];
-                for k in 0..c {
-                    v -= l[r * n + k] * l[c * n + k];
+        for r in 0..n {
+            for c in 0..=r {
+                let (above, row) = l.split_at_mut(r * n);
+                let row = &mut row[..n];
+                let lc = if c < r { &above[c * n..c * n + c] } else { &row[..c] };
+                let v = g[r * n + c] + if r == c { prox } else { 0.0 } - dot(&row[..c], lc);
+                if r == c {
+                    if !(v > 0.0 && v.is_finite()) {
+                        return false;
+                    }
+                    row[c] = v.sqrt();
+                } else {
+                    row[c] = v / above[c * n + c];
                 }
-                l[r * n + c] = v / diag;
             }
         }
-        // J = L⁻ᵀ: column k of J solves Lᵀ j = e_k, i.e. row k of L⁻¹.
-        self.j.iter_mut().for_each(|v| *v = 0.0);
-        for k in 0..n {
-            // Solve L y = e_k (y = column k of L⁻¹) by forward substitution.
-            for r in k..n {
-                let mut v = if r == k { 1.0 } else { 0.0 };
-                for c in k..r {
-                    v -= l[r * n + c] * self.j[k * n + c];
-                }
-                // Store y_r at J[k][r] (row k of J = column k of L⁻¹ = Jᵀ's row).
-                self.j[k * n + r] = v / l[r * n + r];
-            }
-        }
-        // Now J[k][r] = (L⁻¹)[r][k], i.e. J = (L⁻¹)ᵀ.
-        l.iter_mut().for_each(|v| *v = 0.0);
         true
+    }
+
+    /// `J = L⁻ᵀ` from `L` in `r`: row `k` of `J` is column `k` of `L⁻¹`,
+    /// the solution of `L y = e_k` by forward substitution.
+    fn invert_factor(&mut self) {
+        let n = self.n;
+        let (l, j) = (&self.r, &mut self.j);
+        j.iter_mut().for_each(|v| *v = 0.0);
+        for k in 0..n {
+            let y = &mut j[k * n..(k + 1) * n];
+            for r in k..n {
+                let v = if r == k { 1.0 } else { 0.0 } - dot(&l[r * n + k..r * n + r], &y[k..r]);
+                y[r] = v / l[r * n + r];
+            }
+        }
     }
 }
 
