@@ -48,6 +48,10 @@ pub struct Condensed {
     lambda: Vec<f64>,
     lambda_next: Vec<f64>,
     tmp: Vec<f64>,
+    /// `A_i` row-major, and `∇h_i`: the products below read plain slices
+    /// (indexing a faer matrix entry by entry cost more than the products).
+    a_rows: Vec<f64>,
+    grad: Vec<f64>,
     row: Vec<f64>,
     /// The dense QP in the actions.
     pub qp: ActiveSetQp,
@@ -66,6 +70,8 @@ impl Condensed {
             lambda: vec![0.0; n],
             lambda_next: vec![0.0; n],
             tmp: vec![0.0; n * n + m],
+            a_rows: vec![0.0; n * n],
+            grad: vec![0.0; n],
             row: vec![0.0; h * m],
             qp: ActiveSetQp::new(h * m, h * m),
         }
@@ -81,23 +87,34 @@ impl Condensed {
         self.rows(t, z);
     }
 
+    /// `Γ_{i+1,j} = A_i Γ_{i,j}` (`j < i`) and `Γ_{i+1,i} = B_i`.
     fn sensitivities(&mut self, t: &Tube) {
         let Dims { n, m, h } = self.dims;
+        let nm = n * m;
+        let Self { gamma, a_rows, .. } = self;
         for i in 0..h {
             let (a, b) = (t.fs(i), t.fa(i));
-            for j in 0..i {
-                let (src, dst) = ((i * h + j) * n * m, ((i + 1) * h + j) * n * m);
-                for r in 0..n {
-                    for c in 0..m {
-                        self.tmp[c] = (0..n).map(|l| a[(r, l)] * self.gamma[src + l * m + c]).sum();
-                    }
-                    self.gamma[dst + r * m..dst + (r + 1) * m].copy_from_slice(&self.tmp[..m]);
+            for r in 0..n {
+                for l in 0..n {
+                    a_rows[r * n + l] = a[(r, l)];
                 }
             }
-            let dst = ((i + 1) * h + i) * n * m;
+            // The blocks of stage i + 1 come after those of stage i.
+            let (done, next) = gamma.split_at_mut((i + 1) * h * nm);
+            let src = &done[i * h * nm..(i * h + i) * nm];
+            for (from, to) in src.chunks_exact(nm).zip(next.chunks_exact_mut(nm)) {
+                for (a_r, out) in a_rows.chunks_exact(n).zip(to.chunks_exact_mut(m)) {
+                    // One sum per entry, kept in a register: accumulating
+                    // in `out` stalls on every store.
+                    for (c, o) in out.iter_mut().enumerate() {
+                        *o = a_r.iter().enumerate().map(|(l, &a_rl)| a_rl * from[l * m + c]).sum();
+                    }
+                }
+            }
+            let to = &mut next[i * nm..(i + 1) * nm];
             for r in 0..n {
                 for c in 0..m {
-                    self.gamma[dst + r * m + c] = b[(r, c)];
+                    to[r * m + c] = b[(r, c)];
                 }
             }
         }
@@ -193,19 +210,20 @@ impl Condensed {
     /// The tightened rows `h̄_i + ∇h_i Γ_i (u - ū) + z σ_i <= t_i`.
     fn rows(&mut self, t: &Tube, z: f64) {
         let Dims { n, m, h } = self.dims;
+        let nm = n * m;
         self.qp.clear_rows();
         for i in 1..=h {
-            let grad = t.hs(i - 1);
-            let mut row = std::mem::take(&mut self.row);
-            row.iter_mut().for_each(|v| *v = 0.0);
-            for j in 0..i {
-                let g = gamma_at(&self.gamma, self.dims, i, j);
-                for c in 0..m {
-                    row[j * m + c] = (0..n).map(|r| grad[r] * g[r * m + c]).sum();
+            for (g, v) in self.grad.iter_mut().zip(t.hs(i - 1).iter()) {
+                *g = *v;
+            }
+            self.row[i * m..].fill(0.0);
+            let blocks = &self.gamma[i * h * nm..(i * h + i) * nm];
+            for (block, out) in blocks.chunks_exact(nm).zip(self.row.chunks_exact_mut(m)) {
+                for (c, o) in out.iter_mut().enumerate() {
+                    *o = self.grad.iter().enumerate().map(|(r, &g_r)| g_r * block[r * m + c]).sum();
                 }
             }
-            self.qp.tightened(t.h(i - 1), z * t.sigma(i - 1), &row, &t.actions()[..h * m]);
-            self.row = row;
+            self.qp.tightened(t.h(i - 1), z * t.sigma(i - 1), &self.row, &t.actions()[..h * m]);
         }
     }
 }

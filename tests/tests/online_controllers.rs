@@ -373,18 +373,20 @@ fn hot_started_active_set_smpc_agrees_along_a_trajectory() {
         let (mut a, mut b, mut xi, mut next) = ([0.0], [0.0], [0.0], [0.0; 3]);
         let mut s = [5.0, 6.0, 6.0];
         let mut rng = stream(9, Purpose::Other, 0, 0);
-        let mut compared = 0;
+        let (mut compared, mut worst) = (0, 0.0f64);
         for _ in 0..40 {
             fast.act(&s, &mut a, &mut sf, 0);
             let report = reference.act(&s, &mut b, &mut sr, 0);
             if !report.softened {
                 compared += 1;
+                worst = worst.max((a[0] - b[0]).abs());
                 assert!((a[0] - b[0]).abs() < 1e-6, "H = {h}, state {s:?}: {} vs Clarabel {}", a[0], b[0]);
             }
             reference.system().sample_noise(&mut rng, &mut xi);
             reference.system().step(&s[..], &b[..], &xi[..], &mut next[..]);
             s = next;
         }
+        eprintln!("H = {h}: {compared} closed-loop steps compared, largest action difference {worst:.1e}");
         assert!(compared >= 10, "only {compared} steps compared at H = {h}");
     }
 }
