@@ -301,3 +301,28 @@ fn the_returned_policy_is_the_mean_of_the_last_iterates() {
     }
     assert!(moved > 1e-5, "the iterates differ, so the mean is not trivially the last one");
 }
+
+/// CCAC-PI's default sharpness is `120 / |h(s̄_0)|`: Wobbly's mean start
+/// is the origin, where `h = -0.8`, so `eta = 150`; a start whose mean lies
+/// on the boundary is refused with the setting's name, and a given `eta`
+/// is kept as it is.
+#[test]
+fn the_presets_sharpness_is_read_from_the_plant() {
+    use ccrl_algos::ccac::Ccac;
+    use ccrl_algos::ccac_pi::CcacPiConfig;
+    let sys = Wobbly { bounds: ActionBounds::new(vec![-2.0], vec![1.5]).unwrap() };
+    let init = InitialDistribution::UniformBox { low: vec![-0.5, -0.5], high: vec![0.5, 0.5] };
+    let mut preset = CcacPiConfig::new(0.1);
+    (preset.trajectories, preset.horizon, preset.chunk_size) = (64, 10, 32);
+    let trainer = Ccac::new(&sys, &init, preset.clone().into(), 3).unwrap();
+    assert!((trainer.config().eta - 150.0).abs() < 1e-12, "eta {}", trainer.config().eta);
+
+    // h(0, 1.6) = 0.8 - 0.8 = 0: on the boundary.
+    let on_boundary = InitialDistribution::UniformBox { low: vec![-0.5, 1.5], high: vec![0.5, 1.7] };
+    let err = Ccac::new(&sys, &on_boundary, preset.clone().into(), 3).err().expect("a start on the boundary");
+    assert!(err.to_string().contains("eta_distance"), "{err}");
+
+    preset.eta = Some(7.0);
+    let fixed = Ccac::new(&sys, &on_boundary, preset.into(), 3).unwrap();
+    assert_eq!(fixed.config().eta, 7.0);
+}
