@@ -60,8 +60,9 @@ pub struct CcacConfig {
     /// Ignored when `eta_distance` is set.
     pub eta: f64,
     /// The sharpness in the plant's own scale: when set to `c`, the trainer
-    /// uses `eta = c / |h(s̄_0)|`, one over the mean initial state's
-    /// distance from the boundary ([`crate::sharpness`]).
+    /// uses `eta = c / d`, with `d` the mean initial state's distance from
+    /// the boundary or the spread of `h` over the starts, if larger
+    /// ([`crate::sharpness`]).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub eta_distance: Option<f64>,
     /// Number type of the actor's batched passes in the rollout (`F32`

@@ -3,42 +3,74 @@
 //! The smoothed cost sums `sigmoid(eta h)`, so `eta` is in the units of
 //! `1 / h`: the paper's `eta = 10` is sharp for a constraint in metres and
 //! flat for one in millimetres. An `eta_distance` of `c` sets
-//! `eta = c / |h(s̄_0)|`, where `s̄_0` is the mean initial state: the
-//! sigmoid's width is then the same fraction of the distance the run
-//! starts from the boundary on every plant and in every unit.
+//! `eta = c / d`, where `d = |h(s̄_0)|` is the distance of the mean initial
+//! state `s̄_0` from the boundary: the sigmoid's width is then the same
+//! fraction of the distance the run starts from on every plant and in
+//! every unit. When the starts spread over more than that (a mean start
+//! near or on the boundary), `d` is the standard deviation of `h` over
+//! the initial states instead, so that `eta` stays finite.
 //!
 //! The distance is read at the mean initial state, not averaged over
-//! sampled ones, so it is exact and the same for every seed. (The spread of
-//! `h` was tried as the scale and rejected: for a constraint such as
-//! `theta^2 - theta_max^2` with starts near `theta = 0` it is a thousand
+//! sampled ones, so on the usual plant (starts well inside the safe set)
+//! it is exact and the same for every seed; the spread comes from a fixed
+//! random stream, so it too depends on the plant and the initial
+//! distribution only. (The spread of `h` a step into the run was tried as
+//! the main scale and rejected: for a constraint such as
+//! `theta^2 - theta_max^2` with starts near `theta = 0` it is a hundred
 //! times smaller than the distance, and gave an `eta` of 6000.)
 
 use crate::{Error, Result};
 use ccrl_core::initial::InitialDistribution;
+use ccrl_core::rng::{stream, Purpose};
 use ccrl_core::System;
 
-/// `|h(s̄_0)|`, the distance from the boundary of the mean initial state
-/// in the units of `h`.
+/// Initial states the spread of `h` is measured on.
+const SPREAD_SAMPLES: usize = 4096;
+
+/// The scale `d` of the module documentation, in the units of `h`: the
+/// larger of `|h(s̄_0)|` and the standard deviation of `h(s_0)`.
 ///
 /// # Errors
-/// If `h` is zero or not finite there: then no scale can be read from the
-/// plant and `eta` must be given.
+/// If both are zero, or either is not finite: then no scale can be read
+/// from the plant and `eta` must be given.
 pub fn boundary_distance<S: System>(system: &S, initial: &InitialDistribution) -> Result<f64> {
     let (mean, _) = initial.moments();
     let h = system.constraint(&mean[..]);
-    if h.is_finite() && h != 0.0 {
-        Ok(h.abs())
+    let spread = spread_at_start(system, initial);
+    if !(h.is_finite() && spread.is_finite()) {
+        return Err(refused(format!("h is not finite at the initial states (at their mean: {h})")));
+    }
+    let d = h.abs().max(spread);
+    if d > 0.0 {
+        Ok(d)
     } else {
-        Err(Error::unsupported(
-            "algorithm.eta_distance",
-            format!("h is {h} at the mean initial state, so eta cannot be scaled to it; give `eta` instead"),
-        ))
+        Err(refused("h is 0 at every initial state".into()))
     }
 }
 
-/// `c / |h(s̄_0)|`: the sharpness `eta_distance = c` stands for.
+/// `c / d`: the sharpness `eta_distance = c` stands for.
 pub fn eta_from_distance<S: System>(c: f64, system: &S, initial: &InitialDistribution) -> Result<f64> {
     Ok(c / boundary_distance(system, initial)?)
+}
+
+/// The standard deviation of `h(s_0)` over initial states drawn from the
+/// fixed stream `(0, Init, 2, 0)`.
+fn spread_at_start<S: System>(system: &S, initial: &InitialDistribution) -> f64 {
+    let mut rng = stream(0, Purpose::Init, 2, 0);
+    let mut s = vec![0.0; system.state_dim()];
+    let values: Vec<f64> = (0..SPREAD_SAMPLES)
+        .map(|_| {
+            initial.sample(&mut rng, &mut s);
+            system.constraint(&s[..])
+        })
+        .collect();
+    let k = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / k;
+    (values.iter().map(|v| (v - mean) * (v - mean)).sum::<f64>() / k).sqrt()
+}
+
+fn refused(why: String) -> Error {
+    Error::unsupported("algorithm.eta_distance", format!("{why}, so eta cannot be scaled to it; give `eta` instead"))
 }
 
 #[cfg(test)]
@@ -108,11 +140,21 @@ mod tests {
         assert!((metres / millimetres / 1000.0 - 1.0).abs() < 1e-12, "{metres} against {millimetres}");
     }
 
-    /// A mean start on the boundary gives no scale: an error that names the
-    /// setting, not a division by zero.
+    /// A mean start on the boundary gives the starts' spread instead: a
+    /// box of width 1 has a standard deviation of `1 / sqrt(12)` (to 3%,
+    /// 4096 draws).
     #[test]
-    fn a_start_on_the_boundary_is_refused() {
-        let err = boundary_distance(&cart(1.0), &starts(0.5, 1.5)).unwrap_err();
+    fn a_start_on_the_boundary_takes_the_spread_of_h() {
+        let d = boundary_distance(&cart(1.0), &starts(0.5, 1.5)).unwrap();
+        let expected = 1.0 / 12f64.sqrt();
+        assert!((d / expected - 1.0).abs() < 0.03, "{d} against {expected}");
+    }
+
+    /// With every start on the boundary there is no scale: an error that
+    /// names the setting, not a division by zero.
+    #[test]
+    fn a_boundary_without_spread_is_refused() {
+        let err = boundary_distance(&cart(1.0), &starts(1.0, 1.0)).unwrap_err();
         let text = err.to_string();
         assert!(text.contains("eta_distance") && text.contains("give `eta`"), "{text}");
     }

@@ -303,9 +303,9 @@ fn the_returned_policy_is_the_mean_of_the_last_iterates() {
 }
 
 /// CCAC-PI's default sharpness is `120 / |h(s̄_0)|`: Wobbly's mean start
-/// is the origin, where `h = -0.8`, so `eta = 150`; a start whose mean lies
-/// on the boundary is refused with the setting's name, and a given `eta`
-/// is kept as it is.
+/// is the origin, where `h = -0.8`, so `eta = 150`; starts around a mean
+/// on the boundary take the spread of `h`, a single start on it is refused
+/// with the setting's name, and a given `eta` is kept as it is.
 #[test]
 fn the_presets_sharpness_is_read_from_the_plant() {
     use ccrl_algos::ccac::Ccac;
@@ -317,8 +317,12 @@ fn the_presets_sharpness_is_read_from_the_plant() {
     let trainer = Ccac::new(&sys, &init, preset.clone().into(), 3).unwrap();
     assert!((trainer.config().eta - 150.0).abs() < 1e-12, "eta {}", trainer.config().eta);
 
-    // h(0, 1.6) = 0.8 - 0.8 = 0: on the boundary.
-    let on_boundary = InitialDistribution::UniformBox { low: vec![-0.5, 1.5], high: vec![0.5, 1.7] };
+    // Starts around a mean on the boundary, h(0, 1.6) = 0.8 - 0.8 = 0, take
+    // the spread of h over them; a single start there has none.
+    let around = InitialDistribution::UniformBox { low: vec![-0.5, 1.5], high: vec![0.5, 1.7] };
+    let eta = Ccac::new(&sys, &around, preset.clone().into(), 3).unwrap().config().eta;
+    assert!(eta.is_finite() && eta > 150.0, "eta {eta}");
+    let on_boundary = InitialDistribution::Fixed { state: vec![0.0, 1.6] };
     let err = Ccac::new(&sys, &on_boundary, preset.clone().into(), 3).err().expect("a start on the boundary");
     assert!(err.to_string().contains("eta_distance"), "{err}");
 

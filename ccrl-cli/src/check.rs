@@ -87,7 +87,7 @@ pub(crate) fn check_on<S: Plant>(
         Some(c) => {
             let distance = boundary_distance(system, &config.initial)?;
             println!(
-                "sharpness: eta = {} ({c} / {distance}, the mean initial state's distance from h = 0)",
+                "sharpness: eta = {} ({c} / {distance}, the mean start's distance from h = 0, or the spread of h over the starts if larger)",
                 c / distance
             );
             c / distance
