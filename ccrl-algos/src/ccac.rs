@@ -176,7 +176,7 @@ impl CcacConfig {
     /// The configuration with `eta` set from `eta_distance`, if that is set.
     fn with_plant_sharpness<S: System>(mut self, system: &S, initial: &InitialDistribution) -> Result<Self> {
         if let Some(c) = self.eta_distance {
-            self.eta = crate::sharpness::eta_from_distance(c, system, initial)?;
+            self.eta = crate::sharpness::eta_from_distance(c, system, initial, self.horizon)?;
         }
         Ok(self)
     }

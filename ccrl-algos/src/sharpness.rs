@@ -48,9 +48,69 @@ pub fn boundary_distance<S: System>(system: &S, initial: &InitialDistribution) -
     }
 }
 
-/// `c / d`: the sharpness `eta_distance = c` stands for.
-pub fn eta_from_distance<S: System>(c: f64, system: &S, initial: &InitialDistribution) -> Result<f64> {
-    Ok(c / boundary_distance(system, initial)?)
+/// The sharpness `eta_distance = c` stands for: `c / d`, but at most
+/// [`NOISE_WIDTHS`] over the one-step spread of `h` under the noise
+/// ([`noise_spread`]), within `horizon` steps.
+pub fn eta_from_distance<S: System>(c: f64, system: &S, initial: &InitialDistribution, horizon: usize) -> Result<f64> {
+    let eta = c / boundary_distance(system, initial)?;
+    Ok(match noise_spread(system, initial, horizon) {
+        Some(spread) => eta.min(NOISE_WIDTHS / spread),
+        None => eta,
+    })
+}
+
+/// How many sigmoid widths `1 / eta` the noise may move `h` in one step,
+/// at most. A sigmoid much narrower than one step's move sees a boundary
+/// crossing only when a step happens to land inside it: on the heated
+/// room (`h` moves 0.2 °C a step, `c / d` = 69, 14 steps' moves per
+/// width) the constraint's gradient could not restore safety once it was
+/// lost, and `p_s` settled at 0.83 with the multiplier at 32. At four
+/// widths the bound leaves the car-following plants, the pendulum and the
+/// wall approach at `c / d`.
+pub const NOISE_WIDTHS: f64 = 4.0;
+
+/// Pairs of runs per start the noise's spread is measured on.
+const NOISE_SAMPLES: usize = 2048;
+
+/// The spread the noise alone gives `h` at the first step it reaches it:
+/// from starts drawn from the initial distribution, two copies of each
+/// run under the centre action with independent noise; the root mean
+/// square of their difference in `h` over `sqrt 2`. `None` if the noise
+/// does not reach `h` within `horizon` steps (or the runs leave the
+/// finite numbers first).
+pub fn noise_spread<S: System>(system: &S, initial: &InitialDistribution, horizon: usize) -> Option<f64> {
+    let (n, k) = (system.state_dim(), system.noise_dim());
+    let bounds = system.action_bounds();
+    let centre: Vec<f64> = bounds.low().iter().zip(bounds.high()).map(|(l, h)| 0.5 * (l + h)).collect();
+    let mut rng = stream(0, Purpose::Init, 3, 0);
+    let mut pairs = vec![0.0; NOISE_SAMPLES * 2 * n];
+    for pair in pairs.chunks_exact_mut(2 * n) {
+        let (a, b) = pair.split_at_mut(n);
+        initial.sample(&mut rng, a);
+        b.copy_from_slice(a);
+    }
+    let (mut xi, mut next) = (vec![0.0; k], vec![0.0; n]);
+    for _ in 0..horizon {
+        let mut sum = 0.0;
+        for pair in pairs.chunks_exact_mut(2 * n) {
+            let mut h = [0.0; 2];
+            for (run, h) in pair.chunks_exact_mut(n).zip(h.iter_mut()) {
+                system.sample_noise(&mut rng, &mut xi);
+                system.step(&run[..], &centre[..], &xi[..], &mut next[..]);
+                run.copy_from_slice(&next);
+                *h = system.constraint(&run[..]);
+            }
+            sum += (h[0] - h[1]) * (h[0] - h[1]);
+        }
+        let spread = (sum / (2.0 * NOISE_SAMPLES as f64)).sqrt();
+        if !spread.is_finite() {
+            return None;
+        }
+        if spread > 0.0 {
+            return Some(spread);
+        }
+    }
+    None
 }
 
 /// The standard deviation of `h(s_0)` over initial states drawn from the
@@ -80,10 +140,12 @@ mod tests {
     use ccrl_core::Real;
     use rand::Rng;
 
-    /// A cart whose position must stay below 1, measured in `unit`s.
+    /// A cart whose position must stay below 1, measured in `unit`s, with
+    /// the noise `noise * xi` on its velocity.
     struct Cart {
         bounds: ActionBounds,
         unit: f64,
+        noise: f64,
     }
 
     impl System for Cart {
@@ -101,7 +163,7 @@ mod tests {
         }
         fn step<D: Real>(&self, s: &[D], a: &[D], xi: &[D], next: &mut [D]) {
             next[0] = s[0] + s[1] * 0.1;
-            next[1] = s[1] + a[0] * 0.1 + xi[0] * 0.05;
+            next[1] = s[1] + a[0] * 0.1 + xi[0] * self.noise;
         }
         fn reward<D: Real>(&self, s: &[D], _a: &[D]) -> D {
             s[0]
@@ -115,7 +177,7 @@ mod tests {
     }
 
     fn cart(unit: f64) -> Cart {
-        Cart { bounds: ActionBounds::new(vec![-1.0], vec![1.0]).unwrap(), unit }
+        Cart { bounds: ActionBounds::new(vec![-1.0], vec![1.0]).unwrap(), unit, noise: 0.05 }
     }
 
     fn starts(x_low: f64, x_high: f64) -> InitialDistribution {
@@ -126,7 +188,7 @@ mod tests {
     #[test]
     fn the_distance_is_h_at_the_mean_start() {
         assert_eq!(boundary_distance(&cart(1.0), &starts(-1.0, 0.0)).unwrap(), 1.5);
-        assert_eq!(eta_from_distance(120.0, &cart(1.0), &starts(-1.0, 0.0)).unwrap(), 80.0);
+        assert_eq!(eta_from_distance(120.0, &cart(1.0), &starts(-1.0, 0.0), 80).unwrap(), 80.0);
         // A start past the boundary is as far from it.
         assert_eq!(boundary_distance(&cart(1.0), &starts(2.0, 3.0)).unwrap(), 1.5);
     }
@@ -135,8 +197,8 @@ mod tests {
     /// it 1000 times smaller.
     #[test]
     fn eta_follows_the_constraints_unit() {
-        let metres = eta_from_distance(120.0, &cart(1.0), &starts(-1.0, 0.0)).unwrap();
-        let millimetres = eta_from_distance(120.0, &cart(1000.0), &starts(-1.0, 0.0)).unwrap();
+        let metres = eta_from_distance(120.0, &cart(1.0), &starts(-1.0, 0.0), 80).unwrap();
+        let millimetres = eta_from_distance(120.0, &cart(1000.0), &starts(-1.0, 0.0), 80).unwrap();
         assert!((metres / millimetres / 1000.0 - 1.0).abs() < 1e-12, "{metres} against {millimetres}");
     }
 
@@ -157,5 +219,21 @@ mod tests {
         let err = boundary_distance(&cart(1.0), &starts(1.0, 1.0)).unwrap_err();
         let text = err.to_string();
         assert!(text.contains("eta_distance") && text.contains("give `eta`"), "{text}");
+    }
+
+    /// The noise reaches the position a step late, through the velocity:
+    /// `x_2` moves by `0.1 noise xi_1`. With `noise` 1 that is 0.1, and
+    /// [`NOISE_WIDTHS`] / 0.1 = 40 caps the distance's 80 (to 3%: 2048
+    /// pairs); with 0.05 the cap, 800, does not bind.
+    #[test]
+    fn the_noise_caps_the_sharpness() {
+        let loud = Cart { noise: 1.0, ..cart(1.0) };
+        let spread = noise_spread(&loud, &starts(-1.0, 0.0), 80).unwrap();
+        assert!((spread / 0.1 - 1.0).abs() < 0.03, "spread {spread}");
+        let eta = eta_from_distance(120.0, &loud, &starts(-1.0, 0.0), 80).unwrap();
+        assert!((eta / 40.0 - 1.0).abs() < 0.03, "eta {eta}");
+        let quiet = noise_spread(&cart(1.0), &starts(-1.0, 0.0), 80).unwrap();
+        assert!((quiet / 0.005 - 1.0).abs() < 0.03, "spread {quiet}");
+        assert!(noise_spread(&Cart { noise: 0.0, ..cart(1.0) }, &starts(-1.0, 0.0), 80).is_none());
     }
 }

@@ -302,26 +302,35 @@ fn the_returned_policy_is_the_mean_of_the_last_iterates() {
     assert!(moved > 1e-5, "the iterates differ, so the mean is not trivially the last one");
 }
 
-/// CCAC-PI's default sharpness is `120 / |h(s̄_0)|`: Wobbly's mean start
-/// is the origin, where `h = -0.8`, so `eta = 150`; starts around a mean
+/// CCAC-PI's default sharpness is `120 / |h(s̄_0)|`, capped by the noise:
+/// Wobbly's mean start is the origin, where `h = -0.8`, so `eta = 150`
+/// before the cap; starts around a mean
 /// on the boundary take the spread of `h`, a single start on it is refused
 /// with the setting's name, and a given `eta` is kept as it is.
 #[test]
 fn the_presets_sharpness_is_read_from_the_plant() {
     use ccrl_algos::ccac::Ccac;
     use ccrl_algos::ccac_pi::CcacPiConfig;
+    use ccrl_algos::sharpness::{noise_spread, NOISE_WIDTHS};
     let sys = Wobbly { bounds: ActionBounds::new(vec![-2.0], vec![1.5]).unwrap() };
     let init = InitialDistribution::UniformBox { low: vec![-0.5, -0.5], high: vec![0.5, 0.5] };
     let mut preset = CcacPiConfig::new(0.1);
     (preset.trajectories, preset.horizon, preset.chunk_size) = (64, 10, 32);
     let trainer = Ccac::new(&sys, &init, preset.clone().into(), 3).unwrap();
-    assert!((trainer.config().eta - 150.0).abs() < 1e-12, "eta {}", trainer.config().eta);
+    // One step's noise moves h by about 0.0275 (0.5 * 0.05 from the
+    // velocity, 2 x * 0.02 from the position), so the cap, 4 / 0.0275,
+    // is just below the distance's 150 and binds.
+    let noise = noise_spread(&sys, &init, 10).unwrap();
+    assert!((noise / 0.0275 - 1.0).abs() < 0.05, "noise {noise}");
+    let expected = 150f64.min(NOISE_WIDTHS / noise);
+    assert!(expected < 150.0 && (trainer.config().eta - expected).abs() < 1e-12, "eta {}", trainer.config().eta);
 
     // Starts around a mean on the boundary, h(0, 1.6) = 0.8 - 0.8 = 0, take
     // the spread of h over them; a single start there has none.
     let around = InitialDistribution::UniformBox { low: vec![-0.5, 1.5], high: vec![0.5, 1.7] };
     let eta = Ccac::new(&sys, &around, preset.clone().into(), 3).unwrap().config().eta;
-    assert!(eta.is_finite() && eta > 150.0, "eta {eta}");
+    let cap = NOISE_WIDTHS / noise_spread(&sys, &around, 10).unwrap();
+    assert!(eta.is_finite() && eta > 0.5 * cap && eta <= cap, "eta {eta}, cap {cap}");
     let on_boundary = InitialDistribution::Fixed { state: vec![0.0, 1.6] };
     let err = Ccac::new(&sys, &on_boundary, preset.clone().into(), 3).err().expect("a start on the boundary");
     assert!(err.to_string().contains("eta_distance"), "{err}");

@@ -10,7 +10,7 @@ use ccrl_algos::ccac_objective::{CriticStates, ObjectiveSettings};
 use ccrl_algos::ccac_rollout::CcacRollout;
 use ccrl_algos::method::CheckSetup;
 use ccrl_algos::network::NetworkConfig;
-use ccrl_algos::sharpness::boundary_distance;
+use ccrl_algos::sharpness::{boundary_distance, eta_from_distance, noise_spread, NOISE_WIDTHS};
 use ccrl_core::activation::Activation;
 use ccrl_core::check::{check_affine, check_jacobians, sample_points, CheckItem};
 use ccrl_core::policy::{Actor, Critic};
@@ -86,11 +86,11 @@ pub(crate) fn check_on<S: Plant>(
     let eta = match eta_distance {
         Some(c) => {
             let distance = boundary_distance(system, &config.initial)?;
-            println!(
-                "sharpness: eta = {} ({c} / {distance}, the mean start's distance from h = 0, or the spread of h over the starts if larger)",
-                c / distance
-            );
-            c / distance
+            let eta = eta_from_distance(c, system, &config.initial, horizon)?;
+            let noise = noise_spread(system, &config.initial, horizon)
+                .map_or("the noise does not reach h".to_string(), |n| format!("one step's noise moves h by {n:.4}"));
+            println!("sharpness: eta = {eta:.4} (the smaller of {c} / {distance:.4}, the starts' distance from h = 0, and {NOISE_WIDTHS} over the noise's move; {noise})");
+            eta
         }
         None => eta,
     };
