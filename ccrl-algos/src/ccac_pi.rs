@@ -26,12 +26,14 @@
 //!   the same number of simulated trajectories as the paper's 1000 at
 //!   8192): the actor's steps, not the gradient's precision, limit how far
 //!   it gets;
-//! - **a sigmoid scaled to the plant** (`eta = 120 / |h(s̄_0)|`,
-//!   [`crate::sharpness`]): the paper's `eta = 10` is in the units of
-//!   `1 / h`; scaled by the mean start's distance from the boundary it is
-//!   the same on every plant and in every unit, and on car-following
-//!   (4 m from the boundary) it is 30, where the per-step sigmoids of
-//!   trajectories that keep a safe margin no longer outweigh `delta`;
+//! - **a sigmoid scaled to the plant** (`eta = 120 / |h(s̄_0)|`, at most
+//!   4 over one step's noise in `h`; [`crate::sharpness`]): the paper's
+//!   `eta = 10` is in the units of `1 / h`; scaled by the mean start's
+//!   distance from the boundary it is the same on every plant and in
+//!   every unit, and on car-following (4 m from the boundary) it is 30,
+//!   where the per-step sigmoids of trajectories that keep a safe margin
+//!   no longer outweigh `delta`; the cap keeps the sigmoid wide enough to
+//!   see the steps that cross the boundary;
 //! - **the returned policy is the mean of the last 10% of the iterates**
 //!   (`policy_average`): each late step, steered by an estimate of `p_s`
 //!   whose error is about half of `delta` at 99.9%, moves the last
