@@ -136,48 +136,21 @@ fn refused(why: String) -> Error {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ccrl_core::bounds::ActionBounds;
-    use ccrl_core::Real;
-    use rand::Rng;
+    use ccrl_systems::linear::{LinearGaussian, LinearGaussianParams};
 
-    /// A cart whose position must stay below 1, measured in `unit`s, with
+    /// A cart whose position must stay below 1, `h = unit (x - 1)`, with
     /// the noise `noise * xi` on its velocity.
-    struct Cart {
-        bounds: ActionBounds,
-        unit: f64,
-        noise: f64,
+    fn cart_with(unit: f64, noise: f64) -> LinearGaussian {
+        let text = format!(
+            "(a: [[1.0, 0.1], [0.0, 1.0]], b: [[0.0], [0.1]], d: [[0.0], [{noise}]],
+              reward: (state: [1.0, 0.0]), constraint: (c: [{unit}, 0.0], d: {unit}),
+              action_low: [-1.0], action_high: [1.0])"
+        );
+        LinearGaussian::new(&ron::from_str::<LinearGaussianParams>(&text).unwrap()).unwrap()
     }
 
-    impl System for Cart {
-        fn state_dim(&self) -> usize {
-            2
-        }
-        fn action_dim(&self) -> usize {
-            1
-        }
-        fn noise_dim(&self) -> usize {
-            1
-        }
-        fn action_bounds(&self) -> &ActionBounds {
-            &self.bounds
-        }
-        fn step<D: Real>(&self, s: &[D], a: &[D], xi: &[D], next: &mut [D]) {
-            next[0] = s[0] + s[1] * 0.1;
-            next[1] = s[1] + a[0] * 0.1 + xi[0] * self.noise;
-        }
-        fn reward<D: Real>(&self, s: &[D], _a: &[D]) -> D {
-            s[0]
-        }
-        fn constraint<D: Real>(&self, s: &[D]) -> D {
-            (s[0] - 1.0) * self.unit
-        }
-        fn sample_noise<R: Rng + ?Sized>(&self, rng: &mut R, xi: &mut [f64]) {
-            xi[0] = ccrl_core::noise::standard_normal(rng);
-        }
-    }
-
-    fn cart(unit: f64) -> Cart {
-        Cart { bounds: ActionBounds::new(vec![-1.0], vec![1.0]).unwrap(), unit, noise: 0.05 }
+    fn cart(unit: f64) -> LinearGaussian {
+        cart_with(unit, 0.05)
     }
 
     fn starts(x_low: f64, x_high: f64) -> InitialDistribution {
@@ -227,13 +200,13 @@ mod tests {
     /// pairs); with 0.05 the cap, 800, does not bind.
     #[test]
     fn the_noise_caps_the_sharpness() {
-        let loud = Cart { noise: 1.0, ..cart(1.0) };
+        let loud = cart_with(1.0, 1.0);
         let spread = noise_spread(&loud, &starts(-1.0, 0.0), 80).unwrap();
         assert!((spread / 0.1 - 1.0).abs() < 0.03, "spread {spread}");
         let eta = eta_from_distance(120.0, &loud, &starts(-1.0, 0.0), 80).unwrap();
         assert!((eta / 40.0 - 1.0).abs() < 0.03, "eta {eta}");
         let quiet = noise_spread(&cart(1.0), &starts(-1.0, 0.0), 80).unwrap();
         assert!((quiet / 0.005 - 1.0).abs() < 0.03, "spread {quiet}");
-        assert!(noise_spread(&Cart { noise: 0.0, ..cart(1.0) }, &starts(-1.0, 0.0), 80).is_none());
+        assert!(noise_spread(&cart_with(1.0, 0.0), &starts(-1.0, 0.0), 80).is_none());
     }
 }
