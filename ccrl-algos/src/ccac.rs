@@ -523,8 +523,7 @@ const VALUE_SAMPLES: usize = 4096;
 /// random policy did (3.7 times larger on one seed, whose critic then
 /// diverged). A spread below a thousandth of the mean is raised to that.
 fn value_map<S: System>(system: &S, initial: &InitialDistribution, config: &CcacConfig, seed: u64) -> Result<InputMap> {
-    let bounds = system.action_bounds();
-    let centre: Vec<f64> = bounds.low().iter().zip(bounds.high()).map(|(l, h)| 0.5 * (l + h)).collect();
+    let centre = system.action_bounds().centre();
     let mut rng = stream(seed, Purpose::Init, 1, 0);
     let mut s = vec![0.0; system.state_dim()];
     let rewards: Vec<f64> = (0..VALUE_SAMPLES)

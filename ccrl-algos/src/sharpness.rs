@@ -80,8 +80,7 @@ const NOISE_SAMPLES: usize = 2048;
 /// finite numbers first).
 pub fn noise_spread<S: System>(system: &S, initial: &InitialDistribution, horizon: usize) -> Option<f64> {
     let (n, k) = (system.state_dim(), system.noise_dim());
-    let bounds = system.action_bounds();
-    let centre: Vec<f64> = bounds.low().iter().zip(bounds.high()).map(|(l, h)| 0.5 * (l + h)).collect();
+    let centre = system.action_bounds().centre();
     let mut rng = stream(0, Purpose::Init, 3, 0);
     let mut pairs = vec![0.0; NOISE_SAMPLES * 2 * n];
     for pair in pairs.chunks_exact_mut(2 * n) {

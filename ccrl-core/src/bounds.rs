@@ -43,6 +43,11 @@ impl ActionBounds {
         &self.high
     }
 
+    /// The centre of the box, `(low + high) / 2` per component.
+    pub fn centre(&self) -> Vec<f64> {
+        self.low.iter().zip(&self.high).map(|(l, h)| 0.5 * (l + h)).collect()
+    }
+
     /// Whether `a` lies inside the closed box.
     pub fn contains(&self, a: &[f64]) -> bool {
         a.len() == self.dim() && a.iter().zip(self.low.iter().zip(&self.high)).all(|(x, (l, h))| *x >= *l && *x <= *h)

@@ -15,7 +15,7 @@ pub struct TanhSquash {
 impl TanhSquash {
     /// The squash onto `bounds`.
     pub fn new(bounds: &ActionBounds) -> Self {
-        let center = bounds.low().iter().zip(bounds.high()).map(|(l, h)| 0.5 * (l + h)).collect();
+        let center = bounds.centre();
         let half_width = bounds.low().iter().zip(bounds.high()).map(|(l, h)| 0.5 * (h - l)).collect();
         Self { center, half_width }
     }
