@@ -268,19 +268,24 @@ fn recomputed_forward_passes_give_the_stored_results() {
     }
 }
 
+/// Wobbly with `setup`'s starts, and the CCAC-PI preset shrunk to 64
+/// trajectories of 10 steps in chunks of 32.
+fn small_preset() -> (Wobbly, InitialDistribution, ccrl_algos::ccac_pi::CcacPiConfig) {
+    let (sys, init, _, _) = setup(0, Activation::Tanh);
+    let mut preset = ccrl_algos::ccac_pi::CcacPiConfig::new(0.1);
+    (preset.trajectories, preset.horizon, preset.chunk_size) = (64, 10, 32);
+    (sys, init, preset)
+}
+
 /// With `policy_average`, the policy a run returns is the mean of the
 /// iterates in the window at the end of the budget, and the latest
 /// iterate before the window opens.
 #[test]
 fn the_returned_policy_is_the_mean_of_the_last_iterates() {
     use ccrl_algos::ccac::Ccac;
-    use ccrl_algos::ccac_pi::CcacPiConfig;
     use ccrl_algos::executor::StopRule;
     use ccrl_algos::trainer::Trainer;
-    let sys = Wobbly { bounds: ActionBounds::new(vec![-2.0], vec![1.5]).unwrap() };
-    let init = InitialDistribution::UniformBox { low: vec![-0.5, -0.5], high: vec![0.5, 0.5] };
-    let mut preset = CcacPiConfig::new(0.1);
-    (preset.trajectories, preset.horizon, preset.chunk_size) = (64, 10, 32);
+    let (sys, init, mut preset) = small_preset();
     preset.stop = StopRule::iterations(6);
     preset.policy_average = 0.5;
     let mut trainer = Ccac::new(&sys, &init, preset.into(), 3).unwrap();
@@ -310,12 +315,8 @@ fn the_returned_policy_is_the_mean_of_the_last_iterates() {
 #[test]
 fn the_presets_sharpness_is_read_from_the_plant() {
     use ccrl_algos::ccac::Ccac;
-    use ccrl_algos::ccac_pi::CcacPiConfig;
     use ccrl_algos::sharpness::{noise_spread, NOISE_WIDTHS};
-    let sys = Wobbly { bounds: ActionBounds::new(vec![-2.0], vec![1.5]).unwrap() };
-    let init = InitialDistribution::UniformBox { low: vec![-0.5, -0.5], high: vec![0.5, 0.5] };
-    let mut preset = CcacPiConfig::new(0.1);
-    (preset.trajectories, preset.horizon, preset.chunk_size) = (64, 10, 32);
+    let (sys, init, mut preset) = small_preset();
     let trainer = Ccac::new(&sys, &init, preset.clone().into(), 3).unwrap();
     // One step's noise moves h by about 0.0275 (0.5 * 0.05 from the
     // velocity, 2 x * 0.02 from the position), so the cap, 4 / 0.0275,
