@@ -20,6 +20,7 @@ pub mod bounds;
 pub mod certify;
 pub mod check;
 pub mod dual_seed;
+pub mod elementwise;
 pub mod error;
 pub mod evaluation;
 pub mod initial;

@@ -16,8 +16,9 @@
 //! matrix `W_l` (`in x out`, column-major) followed by its bias `b_l`.
 
 use crate::activation::Activation;
+use crate::elementwise::{add_column_sums, bias_activate_columns, scale_by_slope, scale_by_slope_and_sum};
 use crate::input_map::InputMap;
-use crate::scalar::{bias_activate, column_sum, scale_by_slope, NetScalar};
+use crate::scalar::NetScalar;
 use crate::{Error, Result};
 use faer::{MatMut, MatRef};
 use rand::{Rng, RngExt};
@@ -285,17 +286,17 @@ impl Mlp {
                 weight(params, &layer),
             );
             let bias = &params[layer.bias..layer.bias + layer.outputs];
+            if l < last {
+                bias_activate_columns(out, rows, bias, self.activation);
+                continue;
+            }
             for (j, (col, &b)) in out.chunks_exact_mut(rows).zip(bias).enumerate() {
-                if l == last {
-                    match &self.output {
-                        None => col.iter_mut().for_each(|v| *v += b),
-                        Some(map) => {
-                            let (shift, scale) = (T::from_f64(map.shift[j]), T::from_f64(map.scale[j]));
-                            col.iter_mut().for_each(|v| *v = shift + scale * (*v + b));
-                        }
+                match &self.output {
+                    None => col.iter_mut().for_each(|v| *v += b),
+                    Some(map) => {
+                        let (shift, scale) = (T::from_f64(map.shift[j]), T::from_f64(map.scale[j]));
+                        col.iter_mut().for_each(|v| *v = shift + scale * (*v + b));
                     }
-                } else {
-                    bias_activate(col, b, self.activation);
                 }
             }
         }
@@ -370,8 +371,10 @@ impl Mlp {
                     input.transpose(),
                     delta,
                 );
-                for (b, col) in gb.iter_mut().zip(scratch.a[..rows * layer.outputs].chunks_exact(rows)) {
-                    *b += column_sum(col);
+                // A hidden layer's bias gradient was summed as its
+                // cotangent came through the activation, below.
+                if l == last {
+                    add_column_sums(&scratch.a[..rows * layer.outputs], rows, gb);
                 }
             }
             if l == 0 {
@@ -392,15 +395,24 @@ impl Mlp {
                 }
                 break;
             }
-            let below = &mut scratch.b[..rows * layer.inputs];
+            let width = rows * layer.inputs;
             T::gemm(
-                MatMut::from_column_major_slice_mut(below, rows, layer.inputs),
+                MatMut::from_column_major_slice_mut(&mut scratch.b[..width], rows, layer.inputs),
                 false,
                 delta,
                 weight(params, &layer).transpose(),
             );
-            scale_by_slope(below, &tape.hidden[l - 1][..rows * layer.inputs], self.activation);
-            std::mem::swap(&mut scratch.a, &mut scratch.b);
+            // The layer below's cotangent goes back into `a`: `delta` is spent.
+            let (below, next) = (&scratch.b[..width], &mut scratch.a[..width]);
+            let y = &tape.hidden[l - 1][..width];
+            match grad.as_deref_mut() {
+                Some(g) => {
+                    let under = self.layer(l - 1);
+                    let sums = &mut g[under.bias..under.bias + under.outputs];
+                    scale_by_slope_and_sum(next, below, y, (rows, self.activation), sums);
+                }
+                None => scale_by_slope(next, below, y, self.activation),
+            }
         }
     }
 

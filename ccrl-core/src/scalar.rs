@@ -47,6 +47,9 @@ pub trait NetScalar:
     fn activate(self, act: Activation) -> Self;
     /// `act'` written in terms of the output `self = act(x)`.
     fn slope_from_output(self, act: Activation) -> Self;
+    /// `self` where `y > 0`, else `+0`: the cotangent through a ReLU whose
+    /// output was `y`.
+    fn relu_gate(self, y: Self) -> Self;
     /// `dst = lhs rhs` (or `dst += lhs rhs` when `accumulate`), on one thread.
     fn gemm(dst: MatMut<'_, Self>, accumulate: bool, lhs: MatRef<'_, Self>, rhs: MatRef<'_, Self>);
 }
@@ -82,6 +85,14 @@ macro_rules! net_scalar {
                     Activation::Tanh => 1.0 - self * self,
                 }
             }
+            #[inline(always)]
+            fn relu_gate(self, y: Self) -> Self {
+                if y > 0.0 {
+                    self
+                } else {
+                    0.0
+                }
+            }
             #[inline]
             fn gemm(dst: MatMut<'_, Self>, accumulate: bool, lhs: MatRef<'_, Self>, rhs: MatRef<'_, Self>) {
                 let accum = if accumulate { Accum::Add } else { Accum::Replace };
@@ -96,62 +107,3 @@ macro_rules! net_scalar {
 
 net_scalar!(f32);
 net_scalar!(f64);
-
-/// `col[i] = act(col[i] + b)`, with the activation chosen outside the loop
-/// so the loop vectorises.
-#[inline]
-pub fn bias_activate<T: NetScalar>(col: &mut [T], b: T, act: Activation) {
-    match act {
-        Activation::Relu => {
-            let zero = T::default();
-            for v in col {
-                let z = *v + b;
-                *v = if z > zero { z } else { zero };
-            }
-        }
-        Activation::Tanh => {
-            for v in col {
-                *v = (*v + b).activate(Activation::Tanh);
-            }
-        }
-    }
-}
-
-/// `d[i] *= act'(x_i)` given the outputs `y[i] = act(x_i)`.
-#[inline]
-pub fn scale_by_slope<T: NetScalar>(d: &mut [T], y: &[T], act: Activation) {
-    match act {
-        Activation::Relu => {
-            let zero = T::default();
-            for (dv, &yv) in d.iter_mut().zip(y) {
-                *dv = if yv > zero { *dv } else { zero };
-            }
-        }
-        Activation::Tanh => {
-            for (dv, &yv) in d.iter_mut().zip(y) {
-                *dv *= yv.slope_from_output(Activation::Tanh);
-            }
-        }
-    }
-}
-
-/// Sum of a column with eight independent accumulators, so the additions
-/// vectorise (a plain fold is one serial dependency chain).
-#[inline]
-pub fn column_sum<T: NetScalar>(col: &[T]) -> T {
-    let mut acc = [T::default(); 8];
-    let (chunks, rest) = col.as_chunks::<8>();
-    for c in chunks {
-        for k in 0..8 {
-            acc[k] += c[k];
-        }
-    }
-    let mut total = T::default();
-    for a in acc {
-        total += a;
-    }
-    for &v in rest {
-        total += v;
-    }
-    total
-}

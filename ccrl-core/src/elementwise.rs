@@ -1,0 +1,222 @@
+//! The networks' element-wise passes over whole layers: bias and
+//! activation after a forward product, the activation's slope and the bias
+//! gradient after a reverse one.
+//!
+//! A release build targets the x86-64 baseline, whose vectors hold four
+//! `f32`. Each pass here runs inside [`wide`], which picks at run time the
+//! widest vector instructions the processor has and compiles the pass for
+//! them. The arithmetic is the same operation on the same elements in the
+//! same order (nothing is fused or reassociated), so the results are the
+//! same bit for bit on any processor.
+
+use crate::activation::Activation;
+use crate::scalar::NetScalar;
+
+/// Runs `pass` compiled for the widest vector instructions this processor
+/// offers, chosen at run time.
+#[inline(always)]
+pub fn wide<R>(pass: impl FnOnce() -> R) -> R {
+    pulp::Arch::new().dispatch(pass)
+}
+
+/// Every column `j` of the `rows`-row column-major `out`:
+/// `out[i, j] = act(out[i, j] + bias[j])`.
+pub fn bias_activate_columns<T: NetScalar>(out: &mut [T], rows: usize, bias: &[T], act: Activation) {
+    wide(
+        #[inline(always)]
+        || {
+            for (col, &b) in out.chunks_exact_mut(rows).zip(bias) {
+                bias_activate(col, b, act);
+            }
+        },
+    )
+}
+
+/// `out[i] = d[i] act'(x_i)` given the outputs `y[i] = act(x_i)`.
+///
+/// Out of place on purpose: vectorised in place, the ReLU's "keep `d[i]`
+/// or write zero" becomes a masked store of the zeros, which some
+/// processors run many times slower than a plain store.
+pub fn scale_by_slope<T: NetScalar>(out: &mut [T], d: &[T], y: &[T], act: Activation) {
+    wide(
+        #[inline(always)]
+        || {
+            let pairs = out.iter_mut().zip(d.iter().zip(y));
+            match act {
+                Activation::Relu => pairs.for_each(|(o, (&dv, &yv))| *o = dv.relu_gate(yv)),
+                Activation::Tanh => pairs.for_each(|(o, (&dv, &yv))| *o = dv * yv.slope_from_output(act)),
+            }
+        },
+    )
+}
+
+/// [`scale_by_slope`] on the `rows`-row column-major `d`, then each
+/// scaled column's sum added to `sums[j]`, as [`add_column_sums`] does.
+pub fn scale_by_slope_and_sum<T: NetScalar>(
+    out: &mut [T],
+    d: &[T],
+    y: &[T],
+    (rows, act): (usize, Activation),
+    sums: &mut [T],
+) {
+    wide(
+        #[inline(always)]
+        || {
+            scale_by_slope(out, d, y, act);
+            column_sums_into(out, rows, sums);
+        },
+    )
+}
+
+/// Adds each column's sum of the `rows`-row column-major `d` to `sums[j]`;
+/// each sum is [`column_sum`]'s, to the bit.
+pub fn add_column_sums<T: NetScalar>(d: &[T], rows: usize, sums: &mut [T]) {
+    wide(
+        #[inline(always)]
+        || column_sums_into(d, rows, sums),
+    )
+}
+
+/// Sum of a column with eight independent accumulators, so the additions
+/// vectorise (a plain fold is one serial dependency chain).
+#[inline(always)]
+pub fn column_sum<T: NetScalar>(col: &[T]) -> T {
+    let mut acc = [T::default(); LANES];
+    let (chunks, rest) = col.as_chunks::<LANES>();
+    for c in chunks {
+        for k in 0..LANES {
+            acc[k] += c[k];
+        }
+    }
+    lanes_total(acc, rest.iter().copied())
+}
+
+/// The accumulators of [`column_sum`].
+const LANES: usize = 8;
+
+/// [`add_column_sums`], four columns side by side: each column's sum is a
+/// chain of dependent additions, and four chains keep the adder busy.
+#[inline(always)]
+fn column_sums_into<T: NetScalar>(d: &[T], rows: usize, sums: &mut [T]) {
+    let mut groups = d.chunks_exact(rows * 4);
+    let mut sum_groups = sums.chunks_exact_mut(4);
+    for (group, total) in (&mut groups).zip(&mut sum_groups) {
+        let (c0, rest) = group.split_at(rows);
+        let (c1, rest) = rest.split_at(rows);
+        let (c2, c3) = rest.split_at(rows);
+        let ((a0, t0), (a1, t1)) = (c0.as_chunks::<LANES>(), c1.as_chunks::<LANES>());
+        let ((a2, t2), (a3, t3)) = (c2.as_chunks::<LANES>(), c3.as_chunks::<LANES>());
+        let mut acc = [[T::default(); LANES]; 4];
+        for (((x0, x1), x2), x3) in a0.iter().zip(a1).zip(a2).zip(a3) {
+            for k in 0..LANES {
+                acc[0][k] += x0[k];
+                acc[1][k] += x1[k];
+                acc[2][k] += x2[k];
+                acc[3][k] += x3[k];
+            }
+        }
+        for ((t, acc), tail) in total.iter_mut().zip(acc).zip([t0, t1, t2, t3]) {
+            *t += lanes_total(acc, tail.iter().copied());
+        }
+    }
+    for (col, t) in groups.remainder().chunks_exact(rows).zip(sum_groups.into_remainder()) {
+        *t += column_sum(col);
+    }
+}
+
+/// The accumulators added in order, then the leftover elements.
+#[inline(always)]
+fn lanes_total<T: NetScalar>(acc: [T; LANES], rest: impl Iterator<Item = T>) -> T {
+    let mut total = T::default();
+    for a in acc {
+        total += a;
+    }
+    for v in rest {
+        total += v;
+    }
+    total
+}
+
+/// `col[i] = act(col[i] + b)`, with the activation chosen outside the loop
+/// so the loop vectorises.
+#[inline(always)]
+fn bias_activate<T: NetScalar>(col: &mut [T], b: T, act: Activation) {
+    match act {
+        Activation::Relu => {
+            let zero = T::default();
+            for v in col {
+                let z = *v + b;
+                *v = if z > zero { z } else { zero };
+            }
+        }
+        Activation::Tanh => {
+            for v in col {
+                *v = (*v + b).activate(Activation::Tanh);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A column whose length is not a multiple of the lanes, with values
+    /// of mixed sign and size so that the order of the additions shows in
+    /// the last bits.
+    fn column(len: usize, seed: u32) -> Vec<f32> {
+        (0..len).map(|i| ((i as f32 + seed as f32) * 0.7123).sin() * 10f32.powi((i % 5) as i32 - 2)).collect()
+    }
+
+    #[test]
+    fn columns_side_by_side_sum_as_one_column_at_a_time_bit_for_bit() {
+        let rows = 37;
+        // Nine columns: two whole groups of four side by side and one left over.
+        for (act, cols) in [(Activation::Relu, 9), (Activation::Tanh, 9), (Activation::Relu, 3)] {
+            let y: Vec<f32> = column(rows * cols, 1).iter().map(|v| v.tanh()).collect();
+            let d = column(rows * cols, 2);
+            let (mut fused, mut sums_fused) = (vec![0f32; d.len()], vec![0.5f32; cols]);
+            scale_by_slope_and_sum(&mut fused, &d, &y, (rows, act), &mut sums_fused);
+            let (mut apart, mut sums_apart) = (vec![0f32; d.len()], vec![0.5f32; cols]);
+            scale_by_slope(&mut apart, &d, &y, act);
+            let expected: Vec<f32> = match act {
+                Activation::Relu => d.iter().zip(&y).map(|(&dv, &yv)| if yv > 0.0 { dv } else { 0.0 }).collect(),
+                Activation::Tanh => d.iter().zip(&y).map(|(&dv, &yv)| dv * (1.0 - yv * yv)).collect(),
+            };
+            assert_eq!(apart, expected, "{act:?}: the slope");
+            for (col, total) in apart.chunks_exact(rows).zip(&mut sums_apart) {
+                *total += column_sum(col);
+            }
+            assert_eq!(fused, apart, "{act:?}: scaled cotangents");
+            assert_eq!(sums_fused, sums_apart, "{act:?}, {cols} columns: column sums");
+            assert!(fused != d, "{act:?}: the slope changed nothing, so the check proves nothing");
+        }
+    }
+
+    #[test]
+    fn column_sum_adds_eight_lanes_then_the_rest() {
+        let col = column(21, 3);
+        let mut lanes = [0f32; 8];
+        for (i, v) in col[..16].iter().enumerate() {
+            lanes[i % 8] += v;
+        }
+        let mut expected = 0f32;
+        for a in lanes {
+            expected += a;
+        }
+        for v in &col[16..] {
+            expected += v;
+        }
+        assert_eq!(column_sum(&col), expected);
+        let serial: f32 = col.iter().sum();
+        assert!(serial != expected || col.len() < 9, "a serial sum of this column rounds the same; pick another");
+    }
+
+    #[test]
+    fn bias_activate_columns_adds_each_columns_own_bias() {
+        let rows = 3;
+        let mut out = vec![-1.0f64, 0.5, 2.0, -1.0, 0.5, 2.0];
+        bias_activate_columns(&mut out, rows, &[0.0, 1.0], Activation::Relu);
+        assert_eq!(out, vec![0.0, 0.5, 2.0, 0.0, 1.5, 3.0]);
+    }
+}
