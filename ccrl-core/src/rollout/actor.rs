@@ -3,6 +3,7 @@
 //! pulls an action cotangent back to the weights and the state.
 
 use super::forward::StepPolicy;
+use crate::elementwise::wide;
 use crate::mlp::{MlpScratch, MlpTape};
 use crate::phase_meter::{self, Phase};
 use crate::policy::Actor;
@@ -58,9 +59,10 @@ impl<T: NetScalar> ActorPasses<T> {
         let _span = phase_meter::span(Phase::Network);
         let n = self.n;
         let inputs = &mut self.inputs[t * self.cap * n..][..rows * n];
-        for (dst, src) in inputs.iter_mut().zip(states) {
-            *dst = T::from_f64(*src);
-        }
+        wide(
+            #[inline(always)]
+            || inputs.iter_mut().zip(states).for_each(|(dst, src)| *dst = T::from_f64(*src)),
+        );
         let x = MatRef::from_column_major_slice(inputs, rows, n);
         actor.net.forward_with(&self.params, x, &mut self.tapes[t]);
         actor.squash_outputs(&self.tapes[t], actions);
@@ -81,9 +83,18 @@ impl<T: NetScalar> ActorPasses<T> {
         let _span = phase_meter::span(Phase::Network);
         let n = self.n;
         let squash = actor.squash();
-        for (idx, (gt, (gv, av))) in self.cotangent[..g.len()].iter_mut().zip(g.iter().zip(actions)).enumerate() {
-            *gt = T::from_f64(gv * squash.derivative_from_output(idx / rows, *av));
-        }
+        let columns =
+            self.cotangent[..g.len()].chunks_exact_mut(rows).zip(g.chunks_exact(rows).zip(actions.chunks_exact(rows)));
+        wide(
+            #[inline(always)]
+            || {
+                for (k, (ct, (gc, ac))) in columns.enumerate() {
+                    for (c, (gv, av)) in ct.iter_mut().zip(gc.iter().zip(ac)) {
+                        *c = T::from_f64(gv * squash.derivative_from_output(k, *av));
+                    }
+                }
+            },
+        );
         let x = MatRef::from_column_major_slice(&self.inputs[t * self.cap * n..][..rows * n], rows, n);
         actor.net.backward_with(
             &self.params,
@@ -94,9 +105,11 @@ impl<T: NetScalar> ActorPasses<T> {
             Some(&mut self.dx[..rows * n]),
             &mut self.scratch,
         );
-        for (l, d) in lam.iter_mut().zip(&self.dx[..rows * n]) {
-            *l += d.to_f64();
-        }
+        let dx = &self.dx[..rows * n];
+        wide(
+            #[inline(always)]
+            || lam.iter_mut().zip(dx).for_each(|(l, d)| *l += d.to_f64()),
+        );
     }
 }
 
