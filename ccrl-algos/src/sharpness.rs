@@ -69,7 +69,7 @@ pub fn eta_from_distance<S: System>(c: f64, system: &S, initial: &InitialDistrib
 /// wall approach at `c / d`.
 pub const NOISE_WIDTHS: f64 = 4.0;
 
-/// Pairs of runs per start the noise's spread is measured on.
+/// Pairs of runs the noise's spread is measured on.
 const NOISE_SAMPLES: usize = 2048;
 
 /// The spread the noise alone gives `h` at the first step it reaches it:

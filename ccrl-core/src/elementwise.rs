@@ -40,13 +40,7 @@ pub fn bias_activate_columns<T: NetScalar>(out: &mut [T], rows: usize, bias: &[T
 pub fn scale_by_slope<T: NetScalar>(out: &mut [T], d: &[T], y: &[T], act: Activation) {
     wide(
         #[inline(always)]
-        || {
-            let pairs = out.iter_mut().zip(d.iter().zip(y));
-            match act {
-                Activation::Relu => pairs.for_each(|(o, (&dv, &yv))| *o = dv.relu_gate(yv)),
-                Activation::Tanh => pairs.for_each(|(o, (&dv, &yv))| *o = dv * yv.slope_from_output(act)),
-            }
-        },
+        || slope_into(out, d, y, act),
     )
 }
 
@@ -56,16 +50,37 @@ pub fn scale_by_slope_and_sum<T: NetScalar>(
     out: &mut [T],
     d: &[T],
     y: &[T],
-    (rows, act): (usize, Activation),
+    rows: usize,
+    act: Activation,
     sums: &mut [T],
 ) {
     wide(
         #[inline(always)]
         || {
-            scale_by_slope(out, d, y, act);
+            slope_into(out, d, y, act);
             column_sums_into(out, rows, sums);
         },
     )
+}
+
+/// [`scale_by_slope`]'s loop, for the caller's [`wide`].
+#[inline(always)]
+fn slope_into<T: NetScalar>(out: &mut [T], d: &[T], y: &[T], act: Activation) {
+    let pairs = out.iter_mut().zip(d.iter().zip(y));
+    match act {
+        Activation::Relu => pairs.for_each(|(o, (&dv, &yv))| *o = relu_gate(dv, yv)),
+        Activation::Tanh => pairs.for_each(|(o, (&dv, &yv))| *o = dv * yv.slope_from_output(act)),
+    }
+}
+
+/// The cotangent `d` through a ReLU whose output was `y`.
+#[inline(always)]
+fn relu_gate<T: NetScalar>(d: T, y: T) -> T {
+    if y > T::default() {
+        d
+    } else {
+        T::default()
+    }
 }
 
 /// Adds each column's sum of the `rows`-row column-major `d` to `sums[j]`;
@@ -176,7 +191,7 @@ mod tests {
             let y: Vec<f32> = column(rows * cols, 1).iter().map(|v| v.tanh()).collect();
             let d = column(rows * cols, 2);
             let (mut fused, mut sums_fused) = (vec![0f32; d.len()], vec![0.5f32; cols]);
-            scale_by_slope_and_sum(&mut fused, &d, &y, (rows, act), &mut sums_fused);
+            scale_by_slope_and_sum(&mut fused, &d, &y, rows, act, &mut sums_fused);
             let (mut apart, mut sums_apart) = (vec![0f32; d.len()], vec![0.5f32; cols]);
             scale_by_slope(&mut apart, &d, &y, act);
             let expected: Vec<f32> = match act {

@@ -409,7 +409,7 @@ impl Mlp {
                 Some(g) => {
                     let under = self.layer(l - 1);
                     let sums = &mut g[under.bias..under.bias + under.outputs];
-                    scale_by_slope_and_sum(next, below, y, (rows, self.activation), sums);
+                    scale_by_slope_and_sum(next, below, y, rows, self.activation, sums);
                 }
                 None => scale_by_slope(next, below, y, self.activation),
             }

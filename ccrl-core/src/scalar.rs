@@ -47,9 +47,6 @@ pub trait NetScalar:
     fn activate(self, act: Activation) -> Self;
     /// `act'` written in terms of the output `self = act(x)`.
     fn slope_from_output(self, act: Activation) -> Self;
-    /// `self` where `y > 0`, else `+0`: the cotangent through a ReLU whose
-    /// output was `y`.
-    fn relu_gate(self, y: Self) -> Self;
     /// `dst = lhs rhs` (or `dst += lhs rhs` when `accumulate`), on one thread.
     fn gemm(dst: MatMut<'_, Self>, accumulate: bool, lhs: MatRef<'_, Self>, rhs: MatRef<'_, Self>);
 }
@@ -83,14 +80,6 @@ macro_rules! net_scalar {
                         }
                     }
                     Activation::Tanh => 1.0 - self * self,
-                }
-            }
-            #[inline(always)]
-            fn relu_gate(self, y: Self) -> Self {
-                if y > 0.0 {
-                    self
-                } else {
-                    0.0
                 }
             }
             #[inline]
