@@ -17,10 +17,12 @@ use ccrl_core::{Real, System};
 use rand::{Rng, RngExt};
 
 /// A nonlinear two-state plant, or (`linear`) its counterpart with affine
-/// dynamics and constraint, declaring whichever parts a test asks for.
+/// dynamics and constraint, and (`linear_reward`) an affine reward,
+/// declaring whichever parts a test asks for.
 struct Swing {
     bounds: ActionBounds,
     linear: bool,
+    linear_reward: bool,
     declared: AffineParts,
 }
 
@@ -43,7 +45,11 @@ impl System for Swing {
         next[1] = s[1] * 0.95 - pull + a[0] * 0.1 + xi[0] * 0.03;
     }
     fn reward<D: Real>(&self, s: &[D], a: &[D]) -> D {
-        -(s[0] * s[0]) - a[0] * a[0] * 0.1
+        if self.linear_reward {
+            s[1] * 0.4 - s[0] * 0.3 - a[0] * 0.2
+        } else {
+            -(s[0] * s[0]) - a[0] * a[0] * 0.1
+        }
     }
     fn constraint<D: Real>(&self, s: &[D]) -> D {
         if self.linear {
@@ -118,8 +124,12 @@ impl Objective for Linear {
 const BETA: f64 = 0.7;
 
 fn setup() -> (Swing, InitialDistribution, Actor) {
-    let sys =
-        Swing { bounds: ActionBounds::new(vec![-1.0], vec![1.0]).unwrap(), linear: false, declared: AffineParts::NONE };
+    let sys = Swing {
+        bounds: ActionBounds::new(vec![-1.0], vec![1.0]).unwrap(),
+        linear: false,
+        linear_reward: false,
+        declared: AffineParts::NONE,
+    };
     let init = InitialDistribution::UniformBox { low: vec![-0.5, -0.5], high: vec![0.5, 0.5] };
     let mut rng = stream(2, Purpose::Init, 0, 0);
     let actor = Actor::new(Mlp::new(&[2, 6, 1], Activation::Tanh, &mut rng).unwrap(), sys.bounds.clone()).unwrap();
@@ -127,11 +137,22 @@ fn setup() -> (Swing, InitialDistribution, Actor) {
 }
 
 fn run(sys: &Swing, init: &InitialDistribution, actor: &Actor, storage: Storage, grad: bool) -> RolloutRun<(f64, f64)> {
+    run_heads(sys, init, actor, storage, if grad { &[BETA] } else { &[] })
+}
+
+/// One iteration with a head per constraint weight in `betas`.
+fn run_heads(
+    sys: &Swing,
+    init: &InitialDistribution,
+    actor: &Actor,
+    storage: Storage,
+    betas: &[f64],
+) -> RolloutRun<(f64, f64)> {
     let sizes = RolloutSettings { trajectories: 11, horizon: 9, chunk_size: 3, precision: Precision::F64 };
     let objective = Linear { rho: 0.9, trajectories: sizes.trajectories };
     let mut engine = Rollout::new(sys, init, sizes).unwrap();
     engine.set_storage(storage);
-    engine.run(actor, &objective, 3, 1, |_, _| if grad { vec![BETA] } else { vec![] }).unwrap()
+    engine.run(actor, &objective, 3, 1, |_, _| betas.to_vec()).unwrap()
 }
 
 #[test]
@@ -167,7 +188,12 @@ fn recomputed_forward_passes_give_the_stored_results() {
 #[test]
 fn declared_affine_parts_give_the_same_gradient_bit_for_bit() {
     let (_, init, actor) = setup();
-    let cart = |declared| Swing { bounds: ActionBounds::new(vec![-1.0], vec![1.0]).unwrap(), linear: true, declared };
+    let cart = |declared| Swing {
+        bounds: ActionBounds::new(vec![-1.0], vec![1.0]).unwrap(),
+        linear: true,
+        linear_reward: false,
+        declared,
+    };
     let reference = run(&cart(AffineParts::NONE), &init, &actor, Storage::Stored, true);
     assert!(reference.gradients[0].iter().any(|g| g.abs() > 1e-3), "the gradient is not trivially zero");
     let honest = [
@@ -184,4 +210,26 @@ fn declared_affine_parts_give_the_same_gradient_bit_for_bit() {
     // reward's slope at the origin is zero, and the gradient changes.
     let false_promise = run(&cart(AffineParts::ALL), &init, &actor, Storage::Stored, true);
     assert_ne!(false_promise.gradients[0], reference.gradients[0]);
+}
+
+#[test]
+fn a_wholly_affine_plant_steps_back_by_columns_to_the_same_bits() {
+    let (_, init, actor) = setup();
+    let plant = |declared| Swing {
+        bounds: ActionBounds::new(vec![-1.0], vec![1.0]).unwrap(),
+        linear: true,
+        linear_reward: true,
+        declared,
+    };
+    // Two heads, so that each keeps its own cotangents across the steps.
+    let betas = [BETA, -0.3];
+    let reference = run_heads(&plant(AffineParts::NONE), &init, &actor, Storage::Stored, &betas);
+    let got = run_heads(&plant(AffineParts::ALL), &init, &actor, Storage::Stored, &betas);
+    assert_eq!(reference.gradients.len(), 2);
+    for (g, r) in got.gradients.iter().zip(&reference.gradients) {
+        assert!(r.iter().any(|v| v.abs() > 1e-3), "the gradient is not trivially zero");
+        let bits = |g: &[f64]| g.iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+        assert_eq!(bits(g), bits(r));
+    }
+    assert_ne!(reference.gradients[0], reference.gradients[1], "the heads differ");
 }

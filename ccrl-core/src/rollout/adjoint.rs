@@ -6,6 +6,7 @@ use super::actor::ActorPasses;
 use super::objective::Objective;
 use super::trajectories::Trajectories;
 use crate::affine::AffineParts;
+use crate::elementwise::wide;
 use crate::jacobian::{JacobianWorkspace, LocalDerivatives};
 use crate::phase_meter::{self, Phase};
 use crate::policy::Actor;
@@ -32,6 +33,11 @@ pub(super) struct Adjoint<T> {
     a: Vec<f64>,
     hs: Vec<f64>,
     lam_new: Vec<f64>,
+    /// For a wholly affine plant: every trajectory's `c'(h)` at this step
+    /// (zero where the step is not counted), and the next `lam` being
+    /// built (`rows x n`), swapped with the head's once complete.
+    cost_slopes: Vec<f64>,
+    lam_next: Vec<f64>,
 }
 
 /// What every part of one chunk's reverse pass reads.
@@ -69,6 +75,8 @@ impl<T: NetScalar> Adjoint<T> {
             a: vec![0.0; system.action_dim()],
             hs: vec![0.0; n],
             lam_new: vec![0.0; n],
+            cost_slopes: vec![0.0; cap],
+            lam_next: vec![0.0; cap * n],
         }
         .with_heads(2, actor.net.num_params())
     }
@@ -152,6 +160,10 @@ impl<T: NetScalar> Adjoint<T> {
         let (objective, paths) = (inputs.objective, inputs.paths);
         self.rho.clear();
         self.rho.extend(inputs.heads.iter().map(|h| objective.reward_cotangent(h, t)));
+        if self.affine == AffineParts::ALL {
+            self.step_columns(inputs, chunk, t, needs_cost);
+            return;
+        }
         let needs_reward = self.rho.iter().any(Option::is_some);
         for i in 0..paths.rows() {
             paths.state(t, i, &mut self.s);
@@ -163,6 +175,59 @@ impl<T: NetScalar> Adjoint<T> {
                 self.step_row(k, i, paths.rows(), cost_w);
             }
         }
+    }
+
+    /// [`Adjoint::step`] for a plant whose dynamics, reward and constraint
+    /// are all affine: every derivative is a constant, so each head's step
+    /// is a few whole-column passes. Each element gets the operations of
+    /// [`Adjoint::step_row`] in the same order, so the results are the same
+    /// bit for bit.
+    fn step_columns<S, O: Objective>(
+        &mut self,
+        inputs: &Inputs<'_, S, O>,
+        chunk: &O::Chunk,
+        t: usize,
+        needs_cost: bool,
+    ) {
+        let (objective, paths) = (inputs.objective, inputs.paths);
+        let rows = paths.rows();
+        for (i, w) in self.cost_slopes[..rows].iter_mut().enumerate() {
+            let counted = needs_cost && t >= 1 && objective.counts_constraint(chunk, i, t);
+            // An affine constraint's value is the forward pass's `h(s_t)`.
+            *w = if counted { objective.constraint_cotangent(paths.constraint(t - 1, i)) } else { 0.0 };
+        }
+        for k in 0..inputs.heads.len() {
+            self.columns_step(k, rows);
+            std::mem::swap(&mut self.lam[k], &mut self.lam_next);
+        }
+    }
+
+    /// Head `k`'s `g_t` into `g` and `lam_t` into `lam_next`, a column at a
+    /// time, from the constant derivatives in `self.local`.
+    fn columns_step(&mut self, k: usize, rows: usize) {
+        let (n, m) = (self.s.len(), self.a.len());
+        let (rho, beta, local) = (self.rho[k], self.beta[k], &self.local);
+        let (lam, g) = (&self.lam[k][..rows * n], &mut self.g[k][..rows * m]);
+        let (slopes, next) = (&self.cost_slopes[..rows], &mut self.lam_next[..rows * n]);
+        wide(
+            #[inline(always)]
+            || {
+                for (kk, out) in g.chunks_exact_mut(rows).enumerate() {
+                    out.fill(rho.map_or(0.0, |rho| rho * local.ra[kk]));
+                    add_scaled_columns(out, lam, rows, local.fa.col_as_slice(kk));
+                }
+                for (j, out) in next.chunks_exact_mut(rows).enumerate() {
+                    out.fill(rho.map_or(0.0, |rho| rho * local.rs[j]));
+                    add_scaled_columns(out, lam, rows, local.fs.col_as_slice(j));
+                    let hs = local.hs[j];
+                    for (v, &w) in out.iter_mut().zip(slopes) {
+                        if w != 0.0 {
+                            *v += beta * w * hs;
+                        }
+                    }
+                }
+            },
+        );
     }
 
     /// Trajectory `i`'s derivatives at step `t` into `self.local`: all in
@@ -233,5 +298,14 @@ impl<T: NetScalar> Adjoint<T> {
             let (g, lam) = (&self.g[k][..rows * m], &mut self.lam[k][..rows * n]);
             passes.pull_back(inputs.actor, (t, rows), paths.actions(t), g, &mut self.grads[k], lam);
         }
+    }
+}
+
+/// `out += sum_l lam[:, l] coefficients[l]` over the columns of the
+/// `rows`-row column-major `lam`, one column after another.
+#[inline(always)]
+fn add_scaled_columns(out: &mut [f64], lam: &[f64], rows: usize, coefficients: &[f64]) {
+    for (column, &c) in lam.chunks_exact(rows).zip(coefficients) {
+        out.iter_mut().zip(column).for_each(|(v, l)| *v += l * c);
     }
 }
