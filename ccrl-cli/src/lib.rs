@@ -24,6 +24,7 @@ pub mod plant_registry;
 pub mod plot;
 pub mod progress;
 pub mod run;
+pub mod run_table;
 pub mod slurm;
 pub mod suite;
 pub mod summary;

@@ -10,6 +10,7 @@ use crate::metrics;
 use crate::paired::{self, PairedRun};
 use crate::plot::{draw_panels, Band, Panel, Series};
 use crate::run::{self, InputError};
+use crate::run_table;
 use crate::summary::Summary;
 use anyhow::{Context, Result};
 use ccrl_core::policy::Policy;
@@ -267,6 +268,10 @@ pub fn report_checked(dir: &Path, suite_file: Option<&Path>, require_complete: b
             std::fs::write(dir.join(file), more_csv)?;
         }
     }
+    let summaries: Vec<&Summary> = runs.iter().map(|r| &r.summary).collect();
+    let (runs_md, runs_csv) = run_table::run_tables(&summaries)?;
+    md.push_str(&runs_md);
+    std::fs::write(dir.join("runs.csv"), runs_csv)?;
     if let Some(s) = &status {
         md.push_str(&s.markdown());
     }

@@ -143,6 +143,15 @@ fn a_tiny_suite_runs_reports_and_lists() {
         let stats = &s["controller_stats"];
         assert!(stats["steps"].as_u64().unwrap() > 0 && stats["failed"].as_u64() == Some(0), "{name}: {stats}");
     }
+    // The per-run table: a row for every finished run, with the online
+    // controllers' step counts and none for the learned policies.
+    let runs_csv = std::fs::read_to_string(out.join("runs.csv")).unwrap();
+    let per_run: Vec<Vec<&str>> = runs_csv.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    let total: usize = rows.iter().map(|r| r[2].parse::<usize>().unwrap()).sum();
+    assert_eq!(per_run.len(), total, "{runs_csv}");
+    assert!(per_run.iter().any(|r| r[1] == "shielding" && r[9].parse::<u64>().unwrap() > 0), "{runs_csv}");
+    assert!(per_run.iter().filter(|r| r[1] == "CCAC").all(|r| r[9].is_empty()), "{runs_csv}");
+    assert!(md.contains("\n## Per run\n"), "{md}");
     // Every run keeps its evaluation trajectories; runs with the same
     // evaluation settings and seed start from the same states.
     let starts = |name: &str| -> Vec<String> {
