@@ -100,7 +100,8 @@ pub struct Panel<'a> {
     pub x_label: &'a str,
     /// Description of the vertical axis.
     pub y_label: &'a str,
-    /// Curves, coloured in order from a fixed palette.
+    /// Curves, coloured in order from a fixed palette, dashed past its
+    /// ten colours.
     pub series: Vec<Series<'a>>,
     /// Translucent bands, drawn beneath all curves.
     pub bands: Vec<Band<'a>>,
@@ -387,11 +388,23 @@ fn draw_panel<DB: DrawingBackend>(
     for (index, (series, runs)) in panel.series.iter().zip(&series_runs).enumerate() {
         let colour = PALETTE[index % PALETTE.len()];
         let stroke = colour.stroke_width(2);
-        let drawn = chart
-            .draw_series(runs.iter().filter(|run| run.len() > 1).map(|run| PathElement::new(run.clone(), stroke)))?;
+        // Past the palette's ten colours the curves are dashed, so that no
+        // two series look alike.
+        let dashed = index >= PALETTE.len();
+        let paths = runs.iter().filter(|run| run.len() > 1);
+        let drawn = if dashed {
+            chart.draw_series(paths.map(|run| DashedPathElement::new(run.clone(), 8, 5, stroke)))?
+        } else {
+            chart.draw_series(paths.map(|run| PathElement::new(run.clone(), stroke)))?
+        };
         if !series.label.is_empty() {
             legend_entries += 1;
-            drawn.label(series.label).legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], stroke));
+            let drawn = drawn.label(series.label);
+            if dashed {
+                drawn.legend(move |(x, y)| DashedPathElement::new([(x, y), (x + 22, y)], 6, 4, stroke));
+            } else {
+                drawn.legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 22, y)], stroke));
+            }
         }
         // A one-point path has no length and would vanish, so mark it.
         chart
@@ -486,6 +499,32 @@ mod tests {
         let svg = dir.join("curves.svg");
         draw_panels(&panels, "Learning curves", &png, &svg).expect("drawing succeeds");
         assert_outputs(&png, &svg);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn series_past_the_palette_are_dashed() {
+        let dir = scratch_dir("eleven");
+        let x: Vec<f64> = (0..40).map(f64::from).collect();
+        let ys: Vec<Vec<f64>> = (0..11).map(|k| x.iter().map(|v| v * 0.1 + f64::from(k)).collect()).collect();
+        let labels: Vec<String> = (0..11).map(|k| format!("s{k}")).collect();
+        let panels = [Panel {
+            title: "eleven",
+            x_label: "x",
+            y_label: "y",
+            series: ys.iter().zip(&labels).map(|(y, l)| Series { label: l, x: &x, y }).collect(),
+            bands: vec![],
+            reference: None,
+        }];
+        let (png, svg) = (dir.join("eleven.png"), dir.join("eleven.svg"));
+        draw_panels(&panels, "", &png, &svg).expect("drawing succeeds");
+        let text = std::fs::read_to_string(&svg).expect("svg written");
+        // The first and the eleventh series share the first colour: one
+        // solid line and a legend stroke for the first, many dashes for the
+        // eleventh. The second colour, used once, draws two paths.
+        let count = |colour: &str| text.lines().filter(|l| l.contains(colour)).count();
+        assert_eq!(count("#FF7F0E"), 2, "{text}");
+        assert!(count("#1F77B4") > 10, "{}", count("#1F77B4"));
         let _ = std::fs::remove_dir_all(&dir);
     }
 
