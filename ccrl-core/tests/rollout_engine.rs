@@ -26,6 +26,13 @@ struct Swing {
     declared: AffineParts,
 }
 
+impl Swing {
+    /// The plant with its parts linear as asked, declaring `declared`.
+    fn new(linear: bool, linear_reward: bool, declared: AffineParts) -> Self {
+        Self { bounds: ActionBounds::new(vec![-1.0], vec![1.0]).unwrap(), linear, linear_reward, declared }
+    }
+}
+
 impl System for Swing {
     fn state_dim(&self) -> usize {
         2
@@ -124,12 +131,7 @@ impl Objective for Linear {
 const BETA: f64 = 0.7;
 
 fn setup() -> (Swing, InitialDistribution, Actor) {
-    let sys = Swing {
-        bounds: ActionBounds::new(vec![-1.0], vec![1.0]).unwrap(),
-        linear: false,
-        linear_reward: false,
-        declared: AffineParts::NONE,
-    };
+    let sys = Swing::new(false, false, AffineParts::NONE);
     let init = InitialDistribution::UniformBox { low: vec![-0.5, -0.5], high: vec![0.5, 0.5] };
     let mut rng = stream(2, Purpose::Init, 0, 0);
     let actor = Actor::new(Mlp::new(&[2, 6, 1], Activation::Tanh, &mut rng).unwrap(), sys.bounds.clone()).unwrap();
@@ -188,12 +190,7 @@ fn recomputed_forward_passes_give_the_stored_results() {
 #[test]
 fn declared_affine_parts_give_the_same_gradient_bit_for_bit() {
     let (_, init, actor) = setup();
-    let cart = |declared| Swing {
-        bounds: ActionBounds::new(vec![-1.0], vec![1.0]).unwrap(),
-        linear: true,
-        linear_reward: false,
-        declared,
-    };
+    let cart = |declared| Swing::new(true, false, declared);
     let reference = run(&cart(AffineParts::NONE), &init, &actor, Storage::Stored, true);
     assert!(reference.gradients[0].iter().any(|g| g.abs() > 1e-3), "the gradient is not trivially zero");
     let honest = [
@@ -215,12 +212,7 @@ fn declared_affine_parts_give_the_same_gradient_bit_for_bit() {
 #[test]
 fn a_wholly_affine_plant_steps_back_by_columns_to_the_same_bits() {
     let (_, init, actor) = setup();
-    let plant = |declared| Swing {
-        bounds: ActionBounds::new(vec![-1.0], vec![1.0]).unwrap(),
-        linear: true,
-        linear_reward: true,
-        declared,
-    };
+    let plant = |declared| Swing::new(true, true, declared);
     // Two heads, so that each keeps its own cotangents across the steps.
     let betas = [BETA, -0.3];
     let reference = run_heads(&plant(AffineParts::NONE), &init, &actor, Storage::Stored, &betas);
