@@ -191,6 +191,9 @@ impl<T: NetScalar> Adjoint<T> {
     ) {
         let (objective, paths) = (inputs.objective, inputs.paths);
         let rows = paths.rows();
+        if rows == 0 {
+            return;
+        }
         for (i, w) in self.cost_slopes[..rows].iter_mut().enumerate() {
             let counted = needs_cost && t >= 1 && objective.counts_constraint(chunk, i, t);
             // An affine constraint's value is the forward pass's `h(s_t)`.
