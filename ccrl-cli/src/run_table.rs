@@ -4,6 +4,7 @@
 
 use crate::summary::Summary;
 use anyhow::Result;
+use ccrl_algos::controller_stats::ControllerStats;
 use std::fmt::Write as _;
 
 /// The per-run section of `tables.md` and the rows of `runs.csv`, ordered
@@ -26,51 +27,62 @@ pub fn run_tables(summaries: &[&Summary]) -> Result<(String, String)> {
         "threshold,method,seed,safe_probability,ci_low,ci_high,trajectories,reward,reward_std_error,steps,corrected,softened,failed\n",
     );
     for s in rows {
-        let [low, high] = s.safe_probability_ci;
-        let stats = s.controller_stats.as_ref();
-        let share = |count: fn(&ccrl_algos::controller_stats::ControllerStats) -> u64| match stats {
-            Some(c) if c.steps > 0 => format!("{:.1}%", 100.0 * count(c) as f64 / c.steps as f64),
-            _ => "—".to_string(),
-        };
-        writeln!(
-            md,
-            "| {:.1}% | {} | {} | {:.2}% ({:.2}, {:.2}) | {} | {:.2} ± {:.2} | {} | {} | {} |",
-            s.threshold * 100.0,
-            s.algorithm,
-            s.seed,
-            s.safe_probability * 100.0,
-            low * 100.0,
-            high * 100.0,
-            s.eval_trajectories,
-            s.discounted_reward,
-            s.discounted_reward_std_error,
-            share(|c| c.corrected),
-            share(|c| c.softened),
-            share(|c| c.failed),
-        )?;
-        let (steps, corrected, softened, failed) = stats
-            .map_or((String::new(), String::new(), String::new(), String::new()), |c| {
-                (c.steps.to_string(), c.corrected.to_string(), c.softened.to_string(), c.failed.to_string())
-            });
-        writeln!(
-            csv,
-            "{},{},{},{},{low},{high},{},{},{},{steps},{corrected},{softened},{failed}",
-            s.threshold,
-            s.algorithm,
-            s.seed,
-            s.safe_probability,
-            s.eval_trajectories,
-            s.discounted_reward,
-            s.discounted_reward_std_error,
-        )?;
+        md_row(&mut md, s)?;
+        csv_row(&mut csv, s)?;
     }
     Ok((md, csv))
+}
+
+/// One run's line of the markdown table; the controller columns as shares
+/// of the evaluated steps.
+fn md_row(md: &mut String, s: &Summary) -> std::fmt::Result {
+    let [low, high] = s.safe_probability_ci;
+    let share = |count: fn(&ControllerStats) -> u64| match &s.controller_stats {
+        Some(c) if c.steps > 0 => format!("{:.1}%", 100.0 * count(c) as f64 / c.steps as f64),
+        _ => "—".to_string(),
+    };
+    writeln!(
+        md,
+        "| {:.1}% | {} | {} | {:.2}% ({:.2}, {:.2}) | {} | {:.2} ± {:.2} | {} | {} | {} |",
+        s.threshold * 100.0,
+        s.algorithm,
+        s.seed,
+        s.safe_probability * 100.0,
+        low * 100.0,
+        high * 100.0,
+        s.eval_trajectories,
+        s.discounted_reward,
+        s.discounted_reward_std_error,
+        share(|c| c.corrected),
+        share(|c| c.softened),
+        share(|c| c.failed),
+    )
+}
+
+/// One run's line of `runs.csv`; the controller columns as counts, empty
+/// for a learned policy.
+fn csv_row(csv: &mut String, s: &Summary) -> std::fmt::Result {
+    let [low, high] = s.safe_probability_ci;
+    let counts = s
+        .controller_stats
+        .as_ref()
+        .map_or_else(|| ",,,".to_string(), |c| format!("{},{},{},{}", c.steps, c.corrected, c.softened, c.failed));
+    writeln!(
+        csv,
+        "{},{},{},{},{low},{high},{},{},{},{counts}",
+        s.threshold,
+        s.algorithm,
+        s.seed,
+        s.safe_probability,
+        s.eval_trajectories,
+        s.discounted_reward,
+        s.discounted_reward_std_error,
+    )
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use ccrl_algos::controller_stats::ControllerStats;
 
     fn summary(algorithm: &str, threshold: f64, seed: u64, stats: Option<ControllerStats>) -> Summary {
         Summary {
