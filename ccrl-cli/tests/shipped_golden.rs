@@ -2,14 +2,16 @@
 //! a few iterations on a few trajectories, gives the same `policy.json`,
 //! `summary.json` (apart from times; earlier notes kept) and `metrics.csv`
 //! values (apart from the wall-clock column and the header) as recorded in
-//! `tests/golden/shipped.json`.
+//! `tests/golden/shipped-<cpu features>.json`.
 //!
 //! The numbers are bit-exact only for one instruction set: faer picks its
-//! SIMD kernels at run time, and fused multiply-adds round differently. The
-//! record names the CPU features it was made with; on a machine with other
-//! features the test says so and compares nothing. Re-record with
+//! SIMD kernels at run time, and fused multiply-adds round differently. So
+//! there is one record per set of CPU features (`x86_64+avx2+fma`, say); on
+//! a machine whose features have no record the test says so and compares
+//! nothing. Record this machine's with
 //! `CCRL_BLESS_GOLDEN=1 cargo test --release -p ccrl-cli --test shipped_golden`
-//! after a change that is meant to move results.
+//! before a change that must not move results, or after one that is meant
+//! to (then re-record every feature set's, or delete the ones left stale).
 
 mod common;
 
@@ -23,7 +25,10 @@ use sha2::{Digest, Sha256};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-const GOLDEN: &str = "tests/golden/shipped.json";
+/// The record made on a machine with these CPU features.
+fn golden_path(features: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("tests/golden/shipped-{features}.json"))
+}
 
 /// The CPU features that decide which kernels faer runs.
 fn cpu_features() -> String {
@@ -144,23 +149,21 @@ fn shipped_experiments_give_the_recorded_results() {
     let work = temp_dir("golden");
     let runs: BTreeMap<String, Value> = shipped().iter().map(|f| run_short(f, &work)).collect();
     assert!(runs.len() >= 20, "found only {} shipped experiments", runs.len());
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join(GOLDEN);
+    let features = cpu_features();
+    let path = golden_path(&features);
     if std::env::var_os("CCRL_BLESS_GOLDEN").is_some() {
-        let record = json!({ "cpu_features": cpu_features(), "runs": runs });
+        let record = json!({ "cpu_features": features, "runs": runs });
         std::fs::create_dir_all(path.parent().unwrap()).unwrap();
         std::fs::write(&path, serde_json::to_string_pretty(&record).unwrap() + "\n").unwrap();
         eprintln!("recorded {} runs in {}", runs.len(), path.display());
         return;
     }
-    let record: Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
-    if record["cpu_features"] != cpu_features() {
-        eprintln!(
-            "golden results were recorded on {} and this machine has {}: not compared",
-            record["cpu_features"],
-            cpu_features()
-        );
+    let Ok(text) = std::fs::read_to_string(&path) else {
+        eprintln!("no golden results recorded on a machine with {features} ({}): not compared", path.display());
         return;
-    }
+    };
+    let record: Value = serde_json::from_str(&text).unwrap();
+    assert_eq!(record["cpu_features"], features, "{} names other features", path.display());
     let mut wrong = Vec::new();
     for (name, want) in record["runs"].as_object().unwrap() {
         let Some(got) = runs.get(name) else {
