@@ -6,12 +6,19 @@
 //! Each variant (number type of the actor's passes, thread count) gets a
 //! trainer of its own, and the variants take turns, one iteration each, so
 //! that a shared machine's slow spells fall on all of them alike; medians
-//! are reported. One further iteration per variant runs with the
-//! [`product_meter`] on: it counts every product's shape and the time spent
-//! in products. Each shape is then timed alone on one thread, and the
-//! product floor is the sum of count times isolated time, divided by the
-//! thread count: what the iteration would take if it did nothing but its
+//! are reported. After the untimed iterations, one further iteration per
+//! variant runs with the [`product_meter`] on: it counts every product's
+//! shape and the time spent in products. The product floor is the sum of
+//! count times each shape's time alone on one thread, divided by the thread
+//! count: what the iteration would take if it did nothing but its
 //! products, perfectly spread over the threads.
+//!
+//! The floor is timed again right after every timed iteration, so that an
+//! iteration and its floor share the machine's state of the moment: the
+//! multiple of the floor is the median of each round's ratio, and the
+//! speed-up from one to two threads the median of each round's ratio too.
+//! On a shared machine whose speed drifts by a fifth within a minute, the
+//! ratio of two medians taken apart would move with the drift.
 
 use crate::config::{AlgorithmConfig, ExperimentConfig};
 use crate::run::InputError;
@@ -20,7 +27,7 @@ use ccrl_algos::method::Method;
 use ccrl_algos::methods::ccac::CcacMethod;
 use ccrl_algos::trainer::Trainer;
 use ccrl_core::phase_meter::{self, Phase, PhaseTally};
-use ccrl_core::product_meter::{self, ProductShape, ProductTally};
+use ccrl_core::product_meter::{self, ProductTally};
 use ccrl_core::scalar::Precision;
 use ccrl_core::Plant;
 use std::collections::BTreeMap;
@@ -71,7 +78,10 @@ pub struct IterationTiming {
     pub median: f64,
     /// Floating-point operations of one iteration's products.
     pub flops: f64,
-    /// Seconds the products would take alone, spread over the threads.
+    /// The floor timed right after each timed iteration: seconds the
+    /// products would take alone, spread over the threads.
+    pub floors: Vec<f64>,
+    /// Median of `floors`.
     pub floor: f64,
     /// Share of the metered iteration's thread time spent in products.
     pub product_share: f64,
@@ -110,9 +120,18 @@ impl PhaseShares {
 }
 
 impl IterationTiming {
-    /// The median as a multiple of the product floor.
+    /// The median over rounds of each iteration's time as a multiple of the
+    /// floor timed beside it.
     pub fn floor_multiple(&self) -> f64 {
-        self.median / self.floor
+        let ratios: Vec<f64> = self.seconds.iter().zip(&self.floors).map(|(s, f)| s / f).collect();
+        median(&ratios)
+    }
+
+    /// The median over rounds of this variant's time over `faster`'s in
+    /// the same round: how many times faster `faster` is.
+    pub fn speedup_to(&self, faster: &IterationTiming) -> f64 {
+        let ratios: Vec<f64> = self.seconds.iter().zip(&faster.seconds).map(|(a, b)| a / b).collect();
+        median(&ratios)
     }
 
     /// The isolated products' rate, GFLOP/s per thread.
@@ -164,56 +183,82 @@ pub(crate) fn bench_training_on<S: Plant>(
         let checked = CcacMethod::check(c, "algorithm").map_err(|e| InputError(e.into()))?;
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
         let trainer = checked.trainer(system, &config.initial, config.seed, None).map_err(|e| InputError(e.into()))?;
-        runs.push((pool, trainer, Vec::<f64>::with_capacity(plan.iterations)));
+        runs.push((pool, trainer));
     }
-    for round in 0..plan.warmup + plan.iterations {
-        for (pool, trainer, seconds) in runs.iter_mut() {
+    for round in 0..plan.warmup {
+        for (pool, trainer) in runs.iter_mut() {
+            pool.install(|| trainer.next_iter())?;
+        }
+        eprintln!("untimed round {} of {}", round + 1, plan.warmup);
+    }
+    let metered: Vec<Metered> = runs
+        .iter_mut()
+        .zip(&variants)
+        .map(|((pool, trainer), &(_, threads))| Metered::iteration(pool, trainer, threads))
+        .collect::<Result<_>>()?;
+    let mut seconds = vec![Vec::with_capacity(plan.iterations); runs.len()];
+    let mut floors = vec![Vec::with_capacity(plan.iterations); runs.len()];
+    for round in 0..plan.iterations {
+        // Variants of one number type have the same products: their floor
+        // is timed once per round.
+        let mut round_floors: BTreeMap<bool, f64> = BTreeMap::new();
+        for (k, (pool, trainer)) in runs.iter_mut().enumerate() {
             let start = Instant::now();
             pool.install(|| trainer.next_iter())?;
-            if round >= plan.warmup {
-                seconds.push(start.elapsed().as_secs_f64());
-            }
+            seconds[k].push(start.elapsed().as_secs_f64());
+            let single = variants[k].0 == Precision::F32;
+            let one_thread = *round_floors.entry(single).or_insert_with(|| floor_seconds(&metered[k].products));
+            floors[k].push(one_thread / variants[k].1 as f64);
         }
-        eprintln!("round {} of {}", round + 1, plan.warmup + plan.iterations);
+        eprintln!("round {} of {}", round + 1, plan.iterations);
     }
-    let mut isolated = BTreeMap::new();
-    let mut timings = Vec::with_capacity(runs.len());
-    for ((precision, threads), (pool, mut trainer, seconds)) in variants.into_iter().zip(runs) {
-        product_meter::start();
-        phase_meter::start();
-        let start = Instant::now();
-        let metered = pool.install(|| trainer.next_iter());
-        let wall = start.elapsed().as_secs_f64();
-        let (tally, phases) = (product_meter::stop(), phase_meter::stop());
-        metered?;
-        let thread_seconds = wall * threads as f64;
-        let floor = floor_seconds(&tally, &mut isolated) / threads as f64;
-        timings.push(IterationTiming {
+    let timings = variants
+        .into_iter()
+        .zip(metered)
+        .zip(seconds.into_iter().zip(floors))
+        .map(|(((precision, threads), m), (seconds, floors))| IterationTiming {
             precision,
             threads,
             median: median(&seconds),
             seconds,
-            flops: tally.flops(),
-            floor,
-            product_share: tally.seconds / thread_seconds,
-            phase_shares: PhaseShares::of(&phases, thread_seconds),
-            serial_share: 1.0 - phases.seconds(Phase::Parallel) / wall,
-        });
-    }
+            flops: m.products.flops(),
+            floor: median(&floors),
+            floors,
+            product_share: m.products.seconds / m.thread_seconds,
+            phase_shares: PhaseShares::of(&m.phases, m.thread_seconds),
+            serial_share: m.serial_share,
+        })
+        .collect();
     Ok(timings)
 }
 
-/// Seconds the tallied products take on one thread at their isolated
-/// speed; `isolated` keeps each shape's time across variants.
-fn floor_seconds(tally: &ProductTally, isolated: &mut BTreeMap<ProductShape, f64>) -> f64 {
-    tally
-        .calls
-        .iter()
-        .map(|(shape, &calls)| {
-            let t = *isolated.entry(*shape).or_insert_with(|| product_meter::time_per_call(shape, 2e-3));
-            t * calls as f64
-        })
-        .sum()
+/// One iteration run with the meters on.
+struct Metered {
+    products: ProductTally,
+    phases: PhaseTally,
+    thread_seconds: f64,
+    serial_share: f64,
+}
+
+impl Metered {
+    /// Runs `trainer`'s next iteration in `pool` (of `threads`) metered.
+    fn iteration(pool: &rayon::ThreadPool, trainer: &mut (impl Trainer + Send), threads: usize) -> Result<Self> {
+        product_meter::start();
+        phase_meter::start();
+        let start = Instant::now();
+        let run = pool.install(|| trainer.next_iter());
+        let wall = start.elapsed().as_secs_f64();
+        let (products, phases) = (product_meter::stop(), phase_meter::stop());
+        run?;
+        let serial_share = 1.0 - phases.seconds(Phase::Parallel) / wall;
+        Ok(Self { products, phases, thread_seconds: wall * threads as f64, serial_share })
+    }
+}
+
+/// Seconds the tallied products take on one thread, each shape timed
+/// alone now.
+fn floor_seconds(tally: &ProductTally) -> f64 {
+    tally.calls.iter().map(|(shape, &calls)| product_meter::time_per_call(shape, 2e-3) * calls as f64).sum()
 }
 
 fn median(xs: &[f64]) -> f64 {
@@ -236,7 +281,7 @@ fn precision_name(p: Precision) -> &'static str {
 
 fn markdown(config: &ExperimentConfig, plan: &TrainingBenchPlan, timings: &[IterationTiming]) -> String {
     let mut md = format!(
-        "# One training iteration of {}\n\nMedian over {} iterations per variant (after {} untimed), the variants taking turns. Floor: the iteration's own products (counted on one metered iteration) timed alone on one thread, divided by the threads.\n\n| actor passes | threads | median (s) | min–max (s) | GFLOP | floor (s) | × floor | product rate (GFLOP/s per thread) |\n|---|---|---|---|---|---|---|---|\n",
+        "# One training iteration of {}\n\nMedian over {} iterations per variant (after {} untimed), the variants taking turns. Floor: the iteration's own products (counted on one metered iteration) timed alone on one thread, divided by the threads, again after every timed iteration; × floor is the median of each round's ratio.\n\n| actor passes | threads | median (s) | min–max (s) | GFLOP | floor (s) | × floor | product rate (GFLOP/s per thread) |\n|---|---|---|---|---|---|---|---|\n",
         config.name, plan.iterations, plan.warmup
     );
     for t in timings {
@@ -270,9 +315,14 @@ fn markdown(config: &ExperimentConfig, plan: &TrainingBenchPlan, timings: &[Iter
         );
     }
     for p in &plan.precisions {
-        let of = |n| timings.iter().find(|t| t.precision == *p && t.threads == n).map(|t| t.median);
+        let of = |n| timings.iter().find(|t| t.precision == *p && t.threads == n);
         if let (Some(one), Some(two)) = (of(1), of(2)) {
-            let _ = writeln!(md, "\n{}: 1 to 2 threads, {:.2}x faster.", precision_name(*p), one / two);
+            let _ = writeln!(
+                md,
+                "\n{}: 1 to 2 threads, {:.2}x faster (median of each round's ratio).",
+                precision_name(*p),
+                one.speedup_to(two)
+            );
         }
     }
     md
@@ -301,4 +351,38 @@ fn csv(timings: &[IterationTiming]) -> String {
         );
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn timing(seconds: Vec<f64>, floors: Vec<f64>) -> IterationTiming {
+        let shares = PhaseShares { actor: 0.0, critic: 0.0, plant: 0.0, optimiser: 0.0 };
+        IterationTiming {
+            precision: Precision::F32,
+            threads: 1,
+            median: median(&seconds),
+            floor: median(&floors),
+            seconds,
+            floors,
+            flops: 1.0,
+            product_share: 0.0,
+            phase_shares: shares,
+            serial_share: 0.0,
+        }
+    }
+
+    #[test]
+    fn ratios_pair_each_round_with_its_own_floor() {
+        // Per round 1/1, 4/1, 2/4: median ratio 1, while the ratio of the
+        // medians would be 2 / 1.
+        let t = timing(vec![1.0, 4.0, 2.0], vec![1.0, 1.0, 4.0]);
+        assert_eq!(t.floor_multiple(), 1.0);
+        assert_eq!(t.median / t.floor, 2.0);
+        // Per round 1/1, 4/1, 2/0.5: median 4, the medians' ratio 2 / 1.
+        let faster = timing(vec![1.0, 1.0, 0.5], vec![1.0; 3]);
+        assert_eq!(t.speedup_to(&faster), 4.0);
+        assert_eq!(t.median / faster.median, 2.0);
+    }
 }
