@@ -42,6 +42,7 @@ pub mod schedule;
 pub mod simulator;
 pub mod squash;
 pub mod stats;
+pub mod stream_copy;
 pub mod system;
 
 pub use error::{Error, Result};

@@ -19,6 +19,7 @@ use crate::activation::Activation;
 use crate::elementwise::{add_column_sums, bias_activate_columns, scale_by_slope, scale_by_slope_and_sum};
 use crate::input_map::InputMap;
 use crate::scalar::NetScalar;
+use crate::stream_copy::copy_streaming;
 use crate::{Error, Result};
 use faer::{MatMut, MatRef};
 use rand::{Rng, RngExt};
@@ -290,13 +291,68 @@ impl Mlp {
                 bias_activate_columns(out, rows, bias, self.activation);
                 continue;
             }
-            for (j, (col, &b)) in out.chunks_exact_mut(rows).zip(bias).enumerate() {
-                match &self.output {
-                    None => col.iter_mut().for_each(|v| *v += b),
-                    Some(map) => {
-                        let (shift, scale) = (T::from_f64(map.shift[j]), T::from_f64(map.scale[j]));
-                        col.iter_mut().for_each(|v| *v = shift + scale * (*v + b));
-                    }
+            self.finish_outputs(out, rows, bias);
+        }
+    }
+
+    /// [`Mlp::forward_with`], with each hidden layer computed in `scratch`
+    /// (where the next layer reads it, still in cache) and then copied to
+    /// `tape` with streaming stores ([`copy_streaming`]). For tapes read
+    /// back only after much else has run: writing them costs one trip to
+    /// memory instead of two. The tape holds the same values bit for bit.
+    pub fn forward_streamed<T: NetScalar>(
+        &self,
+        params: &[T],
+        x: MatRef<'_, T>,
+        tape: &mut MlpTape<T>,
+        scratch: &mut MlpScratch<T>,
+    ) {
+        if self.input.is_some() {
+            // The mapped inputs are written to the tape first anyway.
+            return self.forward_with(params, x, tape);
+        }
+        assert_eq!(params.len(), self.num_params(), "parameter count");
+        let rows = x.nrows();
+        assert_eq!(x.ncols(), self.input_dim(), "input width");
+        assert!(rows <= tape.capacity, "batch larger than tape capacity");
+        assert!(rows * self.max_width() <= scratch.a.len(), "batch larger than scratch capacity");
+        tape.rows = rows;
+        let last = self.num_layers() - 1;
+        let (mut current, mut next) = (&mut scratch.a, &mut scratch.b);
+        for l in 0..=last {
+            let layer = self.layer(l);
+            let input = if l == 0 {
+                x
+            } else {
+                MatRef::from_column_major_slice(&current[..rows * layer.inputs], rows, layer.inputs)
+            };
+            let out: &mut [T] = if l == last { &mut tape.output } else { &mut next[..] };
+            let out = &mut out[..rows * layer.outputs];
+            T::gemm(
+                MatMut::from_column_major_slice_mut(out, rows, layer.outputs),
+                false,
+                input,
+                weight(params, &layer),
+            );
+            let bias = &params[layer.bias..layer.bias + layer.outputs];
+            if l == last {
+                self.finish_outputs(out, rows, bias);
+                break;
+            }
+            bias_activate_columns(out, rows, bias, self.activation);
+            copy_streaming(&mut tape.hidden[l][..rows * layer.outputs], out);
+            std::mem::swap(&mut current, &mut next);
+        }
+    }
+
+    /// The output layer's bias, and the output map if any, on its product.
+    fn finish_outputs<T: NetScalar>(&self, out: &mut [T], rows: usize, bias: &[T]) {
+        for (j, (col, &b)) in out.chunks_exact_mut(rows).zip(bias).enumerate() {
+            match &self.output {
+                None => col.iter_mut().for_each(|v| *v += b),
+                Some(map) => {
+                    let (shift, scale) = (T::from_f64(map.shift[j]), T::from_f64(map.scale[j]));
+                    col.iter_mut().for_each(|v| *v = shift + scale * (*v + b));
                 }
             }
         }

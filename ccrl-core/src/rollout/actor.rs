@@ -54,8 +54,16 @@ impl<T: NetScalar> ActorPasses<T> {
         self.params.extend(actor.net.params().iter().map(|&p| T::from_f64(p)));
     }
 
-    /// The squashed actions at step `t`'s states.
-    fn forward(&mut self, actor: &Actor, t: usize, states: &[f64], rows: usize, actions: &mut [f64]) {
+    /// The squashed actions at step `t`'s states; the tape is written with
+    /// streaming stores when `streamed`.
+    fn forward(
+        &mut self,
+        actor: &Actor,
+        (t, streamed): (usize, bool),
+        states: &[f64],
+        rows: usize,
+        actions: &mut [f64],
+    ) {
         let _span = phase_meter::span(Phase::Network);
         let n = self.n;
         let inputs = &mut self.inputs[t * self.cap * n..][..rows * n];
@@ -64,7 +72,11 @@ impl<T: NetScalar> ActorPasses<T> {
             || inputs.iter_mut().zip(states).for_each(|(dst, src)| *dst = T::from_f64(*src)),
         );
         let x = MatRef::from_column_major_slice(inputs, rows, n);
-        actor.net.forward_with(&self.params, x, &mut self.tapes[t]);
+        if streamed {
+            actor.net.forward_streamed(&self.params, x, &mut self.tapes[t], &mut self.scratch);
+        } else {
+            actor.net.forward_with(&self.params, x, &mut self.tapes[t]);
+        }
         actor.squash_outputs(&self.tapes[t], actions);
     }
 
@@ -117,10 +129,18 @@ impl<T: NetScalar> ActorPasses<T> {
 pub(super) struct Acting<'a, T> {
     pub(super) actor: &'a Actor,
     pub(super) passes: &'a mut ActorPasses<T>,
+    /// Whether the tapes are read back only after every chunk has run
+    /// forward (the stored form), long after they have left the caches:
+    /// then they are written past the caches ([`Mlp::forward_streamed`]).
+    /// A chunk recomputed just before its reverse pass keeps its tapes in
+    /// cache instead.
+    ///
+    /// [`Mlp::forward_streamed`]: crate::mlp::Mlp::forward_streamed
+    pub(super) streamed: bool,
 }
 
 impl<T: NetScalar> StepPolicy for Acting<'_, T> {
     fn act(&mut self, t: usize, states: &[f64], rows: usize, actions: &mut [f64], _rng: &mut StreamRng) {
-        self.passes.forward(self.actor, t, states, rows, actions);
+        self.passes.forward(self.actor, (t, self.streamed), states, rows, actions);
     }
 }

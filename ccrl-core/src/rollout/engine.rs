@@ -143,11 +143,12 @@ impl<S: System, O: Objective> Pass<'_, S, O> {
     }
 
     /// Simulates chunk `c` from its own stream and lets the objective
-    /// measure it.
-    fn forward<T: NetScalar>(&self, ws: &mut Workspace<T, O::Chunk>, c: usize) {
+    /// measure it; `streamed` says whether the actor's tapes are read back
+    /// only after every chunk's forward pass ([`Acting::streamed`]).
+    fn forward<T: NetScalar>(&self, ws: &mut Workspace<T, O::Chunk>, c: usize, streamed: bool) {
         ws.actor.load(self.actor);
         let mut rng = stream(self.seed, Purpose::Train, self.iteration, c as u64);
-        let mut policy = Acting { actor: self.actor, passes: &mut ws.actor };
+        let mut policy = Acting { actor: self.actor, passes: &mut ws.actor, streamed };
         simulate(self.system, self.initial, &mut rng, self.settings.rows(c), &mut policy, &mut ws.paths);
         self.objective.measure(&ws.paths, &mut ws.method);
     }
@@ -159,7 +160,7 @@ impl<S: System, O: Objective> Pass<'_, S, O> {
         for (start, len) in self.batches(spaces.chunks.len()) {
             let batch = &mut spaces.chunks[..len];
             let parallel = phase_meter::span(Phase::Parallel);
-            batch.par_iter_mut().enumerate().for_each(|(j, ws)| self.forward(ws, start + j));
+            batch.par_iter_mut().enumerate().for_each(|(j, ws)| self.forward(ws, start + j, true));
             drop(parallel);
             for ws in batch.iter() {
                 safe.extend_from_slice(ws.paths.safe());
@@ -188,7 +189,7 @@ impl<S: System, O: Objective> Pass<'_, S, O> {
                 // The chunk's draws are keyed by its index, so the forward
                 // pass done again is the one the totals saw.
                 if recompute {
-                    self.forward(ws, start + j);
+                    self.forward(ws, start + j, false);
                 }
                 let Workspace { paths, actor, adjoint, method } = ws;
                 let (system, objective, actor_net) = (self.system, self.objective, self.actor);

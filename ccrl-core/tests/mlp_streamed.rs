@@ -1,0 +1,79 @@
+//! The forward pass that writes its tape with streaming stores records the
+//! same tape as the ordinary one, bit for bit: the same outputs, and the
+//! same reverse pass from it.
+
+use ccrl_core::activation::Activation;
+use ccrl_core::input_map::InputMap;
+use ccrl_core::mlp::Mlp;
+use ccrl_core::rng::{stream, Purpose};
+use ccrl_core::scalar::NetScalar;
+use faer::MatRef;
+use rand::RngExt;
+
+fn random_vec<T: NetScalar>(seed: u64, len: usize) -> Vec<T> {
+    let mut rng = stream(seed, Purpose::Other, 3, 0);
+    (0..len).map(|_| T::from_f64(2.0 * rng.random::<f64>() - 1.0)).collect()
+}
+
+/// Outputs, weight gradient and input gradient after a forward pass of
+/// `rows` rows, streamed or not, through tapes and scratch of `capacity`.
+fn passes<T: NetScalar>(net: &Mlp, rows: usize, capacity: usize, streamed: bool) -> [Vec<T>; 3] {
+    let params: Vec<T> = net.params().iter().map(|&p| T::from_f64(p)).collect();
+    let x = random_vec::<T>(11, rows * net.input_dim());
+    let d_out = random_vec::<T>(12, rows * net.output_dim());
+    let xm = MatRef::from_column_major_slice(&x, rows, net.input_dim());
+    let (mut tape, mut scratch) = (net.new_tape::<T>(capacity), net.new_scratch::<T>(capacity));
+    // An earlier, larger batch leaves its values in the tape and scratch:
+    // none may leak into this one.
+    let wide = random_vec::<T>(13, capacity * net.input_dim());
+    let wide = MatRef::from_column_major_slice(&wide, capacity, net.input_dim());
+    net.forward_streamed(&params, wide, &mut tape, &mut scratch);
+    if streamed {
+        net.forward_streamed(&params, xm, &mut tape, &mut scratch);
+    } else {
+        net.forward_with(&params, xm, &mut tape);
+    }
+    let outputs = tape.output().to_vec();
+    let (mut grad, mut dx) = (vec![T::default(); net.num_params()], vec![T::default(); rows * net.input_dim()]);
+    net.backward_with(&params, xm, &tape, &d_out, Some(&mut grad), Some(&mut dx), &mut scratch);
+    [outputs, grad, dx]
+}
+
+fn bits<T: NetScalar>(v: &[T]) -> Vec<u64> {
+    v.iter().map(|x| x.to_f64().to_bits()).collect()
+}
+
+fn assert_same<T: NetScalar>(net: &Mlp, rows: usize, capacity: usize) {
+    let (plain, streamed) = (passes::<T>(net, rows, capacity, false), passes::<T>(net, rows, capacity, true));
+    for (what, (a, b)) in ["outputs", "weight gradient", "input gradient"].iter().zip(plain.iter().zip(&streamed)) {
+        assert!(a.iter().any(|v| v.to_f64() != 0.0), "{what}: all zero, nothing compared");
+        assert_eq!(bits(a), bits(b), "{what} of {:?}, {rows} rows", net.sizes());
+    }
+}
+
+#[test]
+fn streamed_tapes_give_the_same_passes_bit_for_bit() {
+    let mut rng = stream(5, Purpose::Init, 0, 0);
+    let nets = [
+        Mlp::new(&[3, 64, 64, 1], Activation::Relu, &mut rng).unwrap(),
+        Mlp::new(&[4, 7, 5, 9, 2], Activation::Tanh, &mut rng).unwrap(),
+        Mlp::new(&[2, 1], Activation::Relu, &mut rng).unwrap(),
+    ];
+    for net in &nets {
+        for (rows, capacity) in [(256, 256), (37, 40), (1, 3)] {
+            assert_same::<f32>(net, rows, capacity);
+            assert_same::<f64>(net, rows, capacity);
+        }
+    }
+}
+
+#[test]
+fn streamed_forward_with_maps_matches_the_ordinary_one() {
+    let mut rng = stream(6, Purpose::Init, 0, 0);
+    let mut net = Mlp::new(&[3, 16, 16, 2], Activation::Relu, &mut rng).unwrap();
+    net.set_input_map(Some(InputMap::new(vec![1.0, -2.0, 0.5], vec![2.0, 0.5, 3.0], 3).unwrap())).unwrap();
+    net.set_output_map(Some(InputMap::new(vec![10.0, -1.0], vec![4.0, 0.25], 2).unwrap())).unwrap();
+    assert_same::<f32>(&net, 50, 64);
+    net.set_input_map(None).unwrap();
+    assert_same::<f32>(&net, 50, 64);
+}
