@@ -27,7 +27,7 @@ use ccrl_algos::method::Method;
 use ccrl_algos::methods::ccac::CcacMethod;
 use ccrl_algos::trainer::Trainer;
 use ccrl_core::phase_meter::{self, Phase, PhaseTally};
-use ccrl_core::product_meter::{self, ProductTally};
+use ccrl_core::product_meter::{self, ProductShape, ProductTally};
 use ccrl_core::scalar::Precision;
 use ccrl_core::Plant;
 use std::collections::BTreeMap;
@@ -92,6 +92,39 @@ pub struct IterationTiming {
     /// Share of the metered iteration's wall time outside the parallel
     /// regions.
     pub serial_share: f64,
+    /// The metered iteration's products shape by shape, largest first.
+    pub shapes: Vec<ShapeTiming>,
+}
+
+/// One product shape's time inside the metered iteration and alone.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ShapeTiming {
+    /// The shape.
+    pub shape: ProductShape,
+    /// Its products in the iteration.
+    pub calls: u64,
+    /// Seconds they took inside the iteration, summed over threads.
+    pub inside: f64,
+    /// Seconds they take alone on one thread, timed after the rounds.
+    pub alone: f64,
+}
+
+impl ShapeTiming {
+    /// Every shape of `tally`, largest share of the floor first; each
+    /// shape's time alone comes from `alone`, timed there if missing.
+    fn of(tally: &ProductTally, alone: &mut BTreeMap<ProductShape, f64>) -> Vec<Self> {
+        let mut shapes: Vec<Self> = tally
+            .calls
+            .iter()
+            .map(|(shape, &calls)| {
+                let per_call = *alone.entry(*shape).or_insert_with(|| product_meter::time_per_call(shape, 2e-3));
+                let inside = tally.shape_seconds.get(shape).copied().unwrap_or(0.0);
+                Self { shape: *shape, calls, inside, alone: per_call * calls as f64 }
+            })
+            .collect();
+        shapes.sort_by(|a, b| b.alone.total_cmp(&a.alone));
+        shapes
+    }
 }
 
 /// Shares of an iteration's thread time by [`Phase`].
@@ -212,6 +245,7 @@ pub(crate) fn bench_training_on<S: Plant>(
         }
         eprintln!("round {} of {}", round + 1, plan.iterations);
     }
+    let mut alone = BTreeMap::new();
     let timings = variants
         .into_iter()
         .zip(metered)
@@ -227,6 +261,7 @@ pub(crate) fn bench_training_on<S: Plant>(
             product_share: m.products.seconds / m.thread_seconds,
             phase_shares: PhaseShares::of(&m.phases, m.thread_seconds),
             serial_share: m.serial_share,
+            shapes: ShapeTiming::of(&m.products, &mut alone),
         })
         .collect();
     Ok(timings)
@@ -314,6 +349,9 @@ fn markdown(config: &ExperimentConfig, plan: &TrainingBenchPlan, timings: &[Iter
             pct(t.serial_share)
         );
     }
+    for t in timings.iter().filter(|t| t.threads == 1) {
+        shape_table(&mut md, t);
+    }
     for p in &plan.precisions {
         let of = |n| timings.iter().find(|t| t.precision == *p && t.threads == n);
         if let (Some(one), Some(two)) = (of(1), of(2)) {
@@ -326,6 +364,35 @@ fn markdown(config: &ExperimentConfig, plan: &TrainingBenchPlan, timings: &[Iter
         }
     }
     md
+}
+
+/// The one-thread metered iteration's products by shape: where the
+/// products run slower than alone.
+fn shape_table(md: &mut String, t: &IterationTiming) {
+    let _ = write!(
+        md,
+        "\nProducts of the metered {} iteration on one thread, by shape (`dst rows x inner x cols`; `T` marks an operand read transposed, `+=` a product added to its destination):\n\n| shape | calls | GFLOP | inside (s) | alone (s) | inside / alone |\n|---|---|---|---|---|---|\n",
+        precision_name(t.precision)
+    );
+    for s in &t.shapes {
+        let sh = &s.shape;
+        let mark = |transposed: bool| if transposed { "T" } else { "" };
+        let _ = writeln!(
+            md,
+            "| {} x {}{} x {}{}{} | {} | {:.2} | {:.4} | {:.4} | {:.2} |",
+            sh.rows,
+            sh.inner,
+            mark(sh.lhs_transposed),
+            sh.cols,
+            mark(sh.rhs_transposed),
+            if sh.accumulate { " +=" } else { "" },
+            s.calls,
+            sh.flops() * s.calls as f64 / 1e9,
+            s.inside,
+            s.alone,
+            s.inside / s.alone
+        );
+    }
 }
 
 fn csv(timings: &[IterationTiming]) -> String {
@@ -370,6 +437,7 @@ mod tests {
             product_share: 0.0,
             phase_shares: shares,
             serial_share: 0.0,
+            shapes: Vec::new(),
         }
     }
 

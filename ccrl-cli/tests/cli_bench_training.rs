@@ -41,7 +41,11 @@ fn times_iterations_and_counts_their_products() {
         assert!(flops > actor && flops < 2.0 * actor, "{flops} against the actor's {actor}");
         assert!(median > 0.0 && floor > 0.0, "{row:?}");
     }
-    assert!(std::fs::read_to_string(out.join("training_time.md")).unwrap().contains("| f32 | 2 |"));
+    let md = std::fs::read_to_string(out.join("training_time.md")).unwrap();
+    assert!(md.contains("| f32 | 2 |"), "{md}");
+    // The one-thread iterations' products by shape: the tiny actor's
+    // hidden layer forward (a 64-row chunk times 16 x 16) is among them.
+    assert!(md.contains("by shape") && md.contains("| 64 x 16 x 16 | "), "{md}");
 }
 
 #[test]

@@ -51,6 +51,8 @@ impl ProductShape {
 pub struct ProductTally {
     /// Calls per shape.
     pub calls: BTreeMap<ProductShape, u64>,
+    /// Seconds spent in each shape's products, summed over threads.
+    pub shape_seconds: BTreeMap<ProductShape, f64>,
     /// Seconds spent in products, summed over threads.
     pub seconds: f64,
 }
@@ -116,6 +118,7 @@ pub(crate) fn metered<T: NetScalar>(
     let seconds = start.elapsed().as_secs_f64();
     if let Some(t) = tally().as_mut() {
         *t.calls.entry(shape).or_insert(0) += 1;
+        *t.shape_seconds.entry(shape).or_insert(0.0) += seconds;
         t.seconds += seconds;
     }
 }
