@@ -12,6 +12,7 @@
 
 use crate::online::active_set::ActiveSetQp;
 use crate::tube::Tube;
+use ccrl_core::elementwise::wide;
 
 /// Sizes of the condensed problem.
 #[derive(Debug, Clone, Copy)]
@@ -80,14 +81,22 @@ impl Condensed {
     /// Builds the dense QP of the tube `t` with stage model `model` and
     /// tightening factor `z`.
     pub fn build(&mut self, t: &Tube, model: &StageModel<'_>, z: f64) {
-        self.sensitivities(t);
-        self.backward(t, model);
-        self.hessian(model);
-        self.shift_and_smooth(t, model.smoothness);
-        self.rows(t, z);
+        // Compiled for the widest vectors the processor has: the same
+        // operations in the same order, so the same results on any.
+        wide(
+            #[inline(always)]
+            || {
+                self.sensitivities(t);
+                self.backward(t, model);
+                self.hessian(model);
+                self.shift_and_smooth(t, model.smoothness);
+                self.rows(t, z);
+            },
+        )
     }
 
     /// `Γ_{i+1,j} = A_i Γ_{i,j}` (`j < i`) and `Γ_{i+1,i} = B_i`.
+    #[inline(always)]
     fn sensitivities(&mut self, t: &Tube) {
         let Dims { n, m, h } = self.dims;
         let nm = n * m;
@@ -121,6 +130,7 @@ impl Condensed {
     }
 
     /// `S_{l+1} B_l` for every `l`, and the gradient in the actions.
+    #[inline(always)]
     fn backward(&mut self, t: &Tube, model: &StageModel<'_>) {
         let Dims { n, m, h } = self.dims;
         let k = n + m;
@@ -162,6 +172,7 @@ impl Condensed {
     }
 
     /// The stage part of the Hessian, both triangles.
+    #[inline(always)]
     fn hessian(&mut self, model: &StageModel<'_>) {
         let Dims { n, m, h } = self.dims;
         let (k, big) = (n + m, h * m);
@@ -189,6 +200,7 @@ impl Condensed {
     }
 
     /// The linear term in `u` (not `u - ū`), then the smoothness term.
+    #[inline(always)]
     fn shift_and_smooth(&mut self, t: &Tube, rho: f64) {
         let big = self.dims.h * self.dims.m;
         let plan = &t.actions()[..big];
@@ -208,6 +220,7 @@ impl Condensed {
     }
 
     /// The tightened rows `h̄_i + ∇h_i Γ_i (u - ū) + z σ_i <= t_i`.
+    #[inline(always)]
     fn rows(&mut self, t: &Tube, z: f64) {
         let Dims { n, m, h } = self.dims;
         let nm = n * m;
@@ -229,6 +242,7 @@ impl Condensed {
 }
 
 /// `Γ_{i,j}` in `gamma`, `n x m` row-major.
+#[inline(always)]
 fn gamma_at(gamma: &[f64], dims: Dims, i: usize, j: usize) -> &[f64] {
     let Dims { n, m, h } = dims;
     let at = (i * h + j) * n * m;

@@ -22,6 +22,8 @@
 //! solving strictly convex quadratic programs. *Mathematical Programming*
 //! 27, 1-33.
 
+use ccrl_core::elementwise::wide;
+
 /// How a dense solve ended.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum DenseStatus {
@@ -53,10 +55,12 @@ pub struct DenseProblem<'a> {
 }
 
 impl DenseProblem<'_> {
+    #[inline(always)]
     fn rows(&self) -> usize {
         self.b.len()
     }
 
+    #[inline(always)]
     fn constraints(&self) -> usize {
         self.rows() + 2 * self.low.len()
     }
@@ -64,12 +68,14 @@ impl DenseProblem<'_> {
     /// Constraint `i` as a bound, `(j, 1.0)` for `x_j >= low_j` (at
     /// `rows + 2j`) and `(j, -1.0)` for `-x_j >= -high_j` (at
     /// `rows + 2j + 1`); `None` for a general row.
+    #[inline(always)]
     fn bound(&self, i: usize) -> Option<(usize, f64)> {
         let k = i.checked_sub(self.rows())?;
         Some((k / 2, if k.is_multiple_of(2) { 1.0 } else { -1.0 }))
     }
 
     /// `b_i`, the right-hand side of constraint `i`.
+    #[inline(always)]
     fn rhs(&self, i: usize) -> f64 {
         match self.bound(i) {
             None => self.b[i],
@@ -79,6 +85,7 @@ impl DenseProblem<'_> {
     }
 
     /// `c_iᵀ v`.
+    #[inline(always)]
     fn normal_dot(&self, i: usize, v: &[f64]) -> f64 {
         let n = self.a.len();
         match self.bound(i) {
@@ -88,6 +95,7 @@ impl DenseProblem<'_> {
     }
 
     /// `c_iᵀ v - b_i`.
+    #[inline(always)]
     fn slack(&self, i: usize, v: &[f64]) -> f64 {
         self.normal_dot(i, v) - self.rhs(i)
     }
@@ -124,6 +132,7 @@ pub struct DenseQp {
 /// `aᵀ b` over the shorter length. Eight partial sums let the compiler
 /// vectorise it (a plain `sum` keeps the sequential order and cannot be):
 /// the dot products are most of the method's work.
+#[inline(always)]
 fn dot(a: &[f64], b: &[f64]) -> f64 {
     let len = a.len().min(b.len());
     let (a, b) = (&a[..len], &b[..len]);
@@ -203,7 +212,12 @@ impl DenseQp {
     pub fn solve(&mut self, problem: &DenseProblem<'_>, prox: f64, start: &[f64], warm: &[usize]) -> DenseStatus {
         assert_eq!(problem.a.len(), self.n, "linear term must have n entries");
         self.iterations = 0;
-        let status = self.proximal_rounds(problem, prox, start, warm);
+        // Compiled for the widest vectors the processor has: the same
+        // operations in the same order, so the same results on any.
+        let status = wide(
+            #[inline(always)]
+            || self.proximal_rounds(problem, prox, start, warm),
+        );
         self.multipliers.clear();
         self.multipliers.resize(problem.constraints(), 0.0);
         for (&i, &u) in self.active.iter().zip(&self.u) {
@@ -212,6 +226,7 @@ impl DenseQp {
         status
     }
 
+    #[inline(always)]
     fn proximal_rounds(&mut self, problem: &DenseProblem<'_>, prox: f64, start: &[f64], warm: &[usize]) -> DenseStatus {
         self.active.clear();
         self.u.clear();
@@ -249,6 +264,7 @@ impl DenseQp {
 
     /// Makes the constraints `warm` active without steps, skipping repeated,
     /// unknown and linearly dependent ones.
+    #[inline(always)]
     fn force(&mut self, problem: &DenseProblem<'_>, warm: &[usize]) {
         self.is_active.clear();
         self.is_active.resize(problem.constraints(), false);
@@ -274,6 +290,7 @@ impl DenseQp {
     }
 
     /// The active constraint with the most negative multiplier, if any.
+    #[inline(always)]
     fn most_negative(&self) -> Option<usize> {
         let mut best = None;
         let mut worst = 0.0;
@@ -289,6 +306,7 @@ impl DenseQp {
     /// The minimiser with the active constraints as equalities, and their
     /// multipliers: with `y₁ = R⁻ᵀ b_W`, `x = J₁ y₁ - J₂ J₂ᵀ a` and
     /// `u = R⁻¹ (y₁ + J₁ᵀ a)`.
+    #[inline(always)]
     fn equality_point(&mut self, problem: &DenseProblem<'_>) {
         let (n, q) = (self.n, self.active.len());
         self.d.iter_mut().for_each(|v| *v = 0.0);
@@ -320,6 +338,7 @@ impl DenseQp {
     }
 
     /// The constraint (not active) with the most negative scaled slack.
+    #[inline(always)]
     fn most_violated(&mut self, problem: &DenseProblem<'_>) -> Option<usize> {
         self.is_active.clear();
         self.is_active.resize(problem.constraints(), false);
@@ -344,6 +363,7 @@ impl DenseQp {
 
     /// Makes `p` active (steps 2 of the method), dropping constraints on
     /// the way as needed.
+    #[inline(always)]
     fn add(&mut self, problem: &DenseProblem<'_>, p: usize, limit: u32) -> DenseStatus {
         self.u.push(0.0);
         loop {
@@ -399,6 +419,7 @@ impl DenseQp {
     }
 
     /// `d = Jᵀ c_p`, `z = J₂ d₂` and `r = R⁻¹ d₁`.
+    #[inline(always)]
     fn directions(&mut self, problem: &DenseProblem<'_>, p: usize) {
         let (n, q) = (self.n, self.active.len());
         self.normal_in_j(problem, p);
@@ -415,6 +436,7 @@ impl DenseQp {
     }
 
     /// `d = Jᵀ c_p`.
+    #[inline(always)]
     fn normal_in_j(&mut self, problem: &DenseProblem<'_>, p: usize) {
         let n = self.n;
         if let Some((j, sign)) = problem.bound(p) {
@@ -437,6 +459,7 @@ impl DenseQp {
     /// Adds `p` (with `d = Jᵀ c_p`): a Householder reflection of the columns
     /// `q..` of `J` zeroes `d` below position `q`; `d[..=q]` is `R`'s new
     /// column.
+    #[inline(always)]
     fn push(&mut self, p: usize) {
         let (n, q) = (self.n, self.active.len());
         let tail = &mut self.d[q..];
@@ -465,6 +488,7 @@ impl DenseQp {
 
     /// Drops the `k`-th active constraint: its column leaves `R`, and
     /// rotations restore the triangle, turning the columns of `J` alike.
+    #[inline(always)]
     fn remove(&mut self, k: usize) {
         let (n, q) = (self.n, self.active.len());
         for c in k..q - 1 {
@@ -496,6 +520,7 @@ impl DenseQp {
 
     /// `G + prox I = L Lᵀ`, then `J = L⁻ᵀ`; false if that is not positive
     /// definite. The last `J` is reused when `G` and `prox` are unchanged.
+    #[inline(always)]
     fn factor(&mut self, g: &[f64], prox: f64) -> bool {
         self.r.iter_mut().for_each(|v| *v = 0.0);
         if prox == self.factored_prox && self.factored.as_slice() == g {
@@ -516,6 +541,7 @@ impl DenseQp {
 
     /// `G + prox I = L Lᵀ` into `r` (lower triangle, row-major), by rows
     /// so that every inner product runs over contiguous entries.
+    #[inline(always)]
     fn cholesky(&mut self, g: &[f64], prox: f64) -> bool {
         let n = self.n;
         let l = &mut self.r;
@@ -540,6 +566,7 @@ impl DenseQp {
 
     /// `J = L⁻ᵀ` from `L` in `r`: row `k` of `J` is column `k` of `L⁻¹`,
     /// the solution of `L y = e_k` by forward substitution.
+    #[inline(always)]
     fn invert_factor(&mut self) {
         let n = self.n;
         let (l, j) = (&self.r, &mut self.j);
