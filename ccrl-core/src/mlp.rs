@@ -279,19 +279,7 @@ impl Mlp {
                 MatRef::from_column_major_slice(&done[l - 1][..rows * layer.inputs], rows, layer.inputs)
             };
             let out: &mut [T] = if l == last { &mut tape.output } else { &mut rest[0] };
-            let out = &mut out[..rows * layer.outputs];
-            T::gemm(
-                MatMut::from_column_major_slice_mut(out, rows, layer.outputs),
-                false,
-                input,
-                weight(params, &layer),
-            );
-            let bias = &params[layer.bias..layer.bias + layer.outputs];
-            if l < last {
-                bias_activate_columns(out, rows, bias, self.activation);
-                continue;
-            }
-            self.finish_outputs(out, rows, bias);
+            self.layer_forward(params, &layer, l == last, input, &mut out[..rows * layer.outputs]);
         }
     }
 
@@ -328,20 +316,32 @@ impl Mlp {
             };
             let out: &mut [T] = if l == last { &mut tape.output } else { &mut next[..] };
             let out = &mut out[..rows * layer.outputs];
-            T::gemm(
-                MatMut::from_column_major_slice_mut(out, rows, layer.outputs),
-                false,
-                input,
-                weight(params, &layer),
-            );
-            let bias = &params[layer.bias..layer.bias + layer.outputs];
+            self.layer_forward(params, &layer, l == last, input, out);
             if l == last {
-                self.finish_outputs(out, rows, bias);
                 break;
             }
-            bias_activate_columns(out, rows, bias, self.activation);
             copy_streaming(&mut tape.hidden[l][..rows * layer.outputs], out);
             std::mem::swap(&mut current, &mut next);
+        }
+    }
+
+    /// One layer forward: `out = input W`, then the bias and the activation
+    /// (a hidden layer) or the output map (the last).
+    fn layer_forward<T: NetScalar>(
+        &self,
+        params: &[T],
+        layer: &Layer,
+        last: bool,
+        input: MatRef<'_, T>,
+        out: &mut [T],
+    ) {
+        let rows = input.nrows();
+        T::gemm(MatMut::from_column_major_slice_mut(out, rows, layer.outputs), false, input, weight(params, layer));
+        let bias = &params[layer.bias..layer.bias + layer.outputs];
+        if last {
+            self.finish_outputs(out, rows, bias);
+        } else {
+            bias_activate_columns(out, rows, bias, self.activation);
         }
     }
 
