@@ -82,7 +82,8 @@ impl Condensed {
     /// tightening factor `z`.
     pub fn build(&mut self, t: &Tube, model: &StageModel<'_>, z: f64) {
         // Compiled for the widest vectors the processor has: the same
-        // operations in the same order, so the same results on any.
+        // operations in the same order, so the same results on any. The
+        // steps are `#[inline(always)]` so that they are compiled in here.
         wide(
             #[inline(always)]
             || {

@@ -213,7 +213,8 @@ impl DenseQp {
         assert_eq!(problem.a.len(), self.n, "linear term must have n entries");
         self.iterations = 0;
         // Compiled for the widest vectors the processor has: the same
-        // operations in the same order, so the same results on any.
+        // operations in the same order, so the same results on any. The
+        // steps are `#[inline(always)]` so that they are compiled in here.
         let status = wide(
             #[inline(always)]
             || self.proximal_rounds(problem, prox, start, warm),
