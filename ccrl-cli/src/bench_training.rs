@@ -105,21 +105,21 @@ pub struct ShapeTiming {
     pub calls: u64,
     /// Seconds they took inside the iteration, summed over threads.
     pub inside: f64,
-    /// Seconds they take alone on one thread, timed after the rounds.
+    /// Seconds they take alone on one thread, timed after the last round's
+    /// iteration.
     pub alone: f64,
 }
 
 impl ShapeTiming {
-    /// Every shape of `tally`, largest share of the floor first; each
-    /// shape's time alone comes from `alone`, timed there if missing.
-    fn of(tally: &ProductTally, alone: &mut BTreeMap<ProductShape, f64>) -> Vec<Self> {
+    /// Every shape of `tally`, largest share of the floor first, with the
+    /// times of one product alone in `alone`.
+    fn of(tally: &ProductTally, alone: &BTreeMap<ProductShape, f64>) -> Vec<Self> {
         let mut shapes: Vec<Self> = tally
             .calls
             .iter()
             .map(|(shape, &calls)| {
-                let per_call = *alone.entry(*shape).or_insert_with(|| product_meter::time_per_call(shape, 2e-3));
                 let inside = tally.shape_seconds.get(shape).copied().unwrap_or(0.0);
-                Self { shape: *shape, calls, inside, alone: per_call * calls as f64 }
+                Self { shape: *shape, calls, inside, alone: alone[shape] * calls as f64 }
             })
             .collect();
         shapes.sort_by(|a, b| b.alone.total_cmp(&a.alone));
@@ -231,26 +231,29 @@ pub(crate) fn bench_training_on<S: Plant>(
         .collect::<Result<_>>()?;
     let mut seconds = vec![Vec::with_capacity(plan.iterations); runs.len()];
     let mut floors = vec![Vec::with_capacity(plan.iterations); runs.len()];
+    let mut latest_alone: BTreeMap<bool, BTreeMap<ProductShape, f64>> = BTreeMap::new();
     for round in 0..plan.iterations {
-        // Variants of one number type have the same products: their floor
-        // is timed once per round.
-        let mut round_floors: BTreeMap<bool, f64> = BTreeMap::new();
+        // Variants of one number type have the same products: their
+        // shapes are timed once per round; the last round's times are kept
+        // for the per-shape table.
+        latest_alone.clear();
         for (k, (pool, trainer)) in runs.iter_mut().enumerate() {
             let start = Instant::now();
             pool.install(|| trainer.next_iter())?;
             seconds[k].push(start.elapsed().as_secs_f64());
+            let tally = &metered[k].products;
             let single = variants[k].0 == Precision::F32;
-            let one_thread = *round_floors.entry(single).or_insert_with(|| floor_seconds(&metered[k].products));
-            floors[k].push(one_thread / variants[k].1 as f64);
+            let alone = latest_alone.entry(single).or_default();
+            floors[k].push(floor_seconds(tally, alone) / variants[k].1 as f64);
         }
         eprintln!("round {} of {}", round + 1, plan.iterations);
     }
-    let mut alone = BTreeMap::new();
     let timings = variants
         .into_iter()
         .zip(metered)
         .zip(seconds.into_iter().zip(floors))
         .map(|(((precision, threads), m), (seconds, floors))| IterationTiming {
+            shapes: ShapeTiming::of(&m.products, &latest_alone[&(precision == Precision::F32)]),
             precision,
             threads,
             median: median(&seconds),
@@ -261,7 +264,6 @@ pub(crate) fn bench_training_on<S: Plant>(
             product_share: m.products.seconds / m.thread_seconds,
             phase_shares: PhaseShares::of(&m.phases, m.thread_seconds),
             serial_share: m.serial_share,
-            shapes: ShapeTiming::of(&m.products, &mut alone),
         })
         .collect();
     Ok(timings)
@@ -290,10 +292,17 @@ impl Metered {
     }
 }
 
-/// Seconds the tallied products take on one thread, each shape timed
-/// alone now.
-fn floor_seconds(tally: &ProductTally) -> f64 {
-    tally.calls.iter().map(|(shape, &calls)| product_meter::time_per_call(shape, 2e-3) * calls as f64).sum()
+/// Seconds the tallied products take on one thread at the times of one
+/// product alone in `alone`; a shape not there yet is timed now.
+fn floor_seconds(tally: &ProductTally, alone: &mut BTreeMap<ProductShape, f64>) -> f64 {
+    tally
+        .calls
+        .iter()
+        .map(|(shape, &calls)| {
+            let per_call = *alone.entry(*shape).or_insert_with(|| product_meter::time_per_call(shape, 2e-3));
+            per_call * calls as f64
+        })
+        .sum()
 }
 
 fn median(xs: &[f64]) -> f64 {

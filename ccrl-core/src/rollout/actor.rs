@@ -56,14 +56,7 @@ impl<T: NetScalar> ActorPasses<T> {
 
     /// The squashed actions at step `t`'s states; the tape is written with
     /// streaming stores when `streamed`.
-    fn forward(
-        &mut self,
-        actor: &Actor,
-        (t, streamed): (usize, bool),
-        states: &[f64],
-        rows: usize,
-        actions: &mut [f64],
-    ) {
+    fn forward(&mut self, actor: &Actor, t: usize, streamed: bool, states: &[f64], rows: usize, actions: &mut [f64]) {
         let _span = phase_meter::span(Phase::Network);
         let n = self.n;
         let inputs = &mut self.inputs[t * self.cap * n..][..rows * n];
@@ -141,6 +134,6 @@ pub(super) struct Acting<'a, T> {
 
 impl<T: NetScalar> StepPolicy for Acting<'_, T> {
     fn act(&mut self, t: usize, states: &[f64], rows: usize, actions: &mut [f64], _rng: &mut StreamRng) {
-        self.passes.forward(self.actor, (t, self.streamed), states, rows, actions);
+        self.passes.forward(self.actor, t, self.streamed, states, rows, actions);
     }
 }
