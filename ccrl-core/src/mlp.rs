@@ -49,14 +49,24 @@ pub struct MlpTape<T = f64> {
     rows: usize,
     /// The mapped inputs (empty without an input map).
     input: Vec<T>,
+    /// Every hidden layer's activations; the first is empty in a lean tape.
     hidden: Vec<Vec<T>>,
     output: Vec<T>,
+    /// Whether the first hidden layer is left out and recomputed by the
+    /// reverse pass ([`Mlp::new_lean_tape`]).
+    lean: bool,
 }
 
 impl<T: NetScalar> MlpTape<T> {
     /// Rows of the batch last run forward.
     pub fn rows(&self) -> usize {
         self.rows
+    }
+
+    /// Whether the tape leaves its first hidden layer to the reverse pass
+    /// ([`Mlp::new_lean_tape`]).
+    pub fn is_lean(&self) -> bool {
+        self.lean
     }
 
     /// The network outputs of the last forward pass, `rows x output_dim`
@@ -71,7 +81,12 @@ impl<T: NetScalar> MlpTape<T> {
 pub struct MlpScratch<T = f64> {
     a: Vec<T>,
     b: Vec<T>,
+    /// The first hidden layer recomputed for a lean tape.
+    first: Vec<T>,
 }
+
+/// The most inputs at which [`Mlp::recomputes_first_layer`] holds.
+pub const LEAN_INPUTS: usize = 16;
 
 /// Scratch for single-input evaluation ([`Mlp::forward_one`]).
 #[derive(Debug, Clone)]
@@ -221,15 +236,54 @@ impl Mlp {
 
     /// A tape for batches of up to `capacity` rows.
     pub fn new_tape<T: NetScalar>(&self, capacity: usize) -> MlpTape<T> {
-        let hidden = self.sizes[1..self.sizes.len() - 1].iter().map(|&w| vec![T::default(); capacity * w]).collect();
+        self.tape(capacity, false)
+    }
+
+    /// A tape for batches of up to `capacity` rows that leaves out the first
+    /// hidden layer when [`Mlp::recomputes_first_layer`] says so: the
+    /// reverse pass computes it again from the inputs, with the same
+    /// values. Written by [`Mlp::forward_streamed`] only.
+    pub fn new_lean_tape<T: NetScalar>(&self, capacity: usize) -> MlpTape<T> {
+        self.tape(capacity, self.recomputes_first_layer())
+    }
+
+    fn tape<T: NetScalar>(&self, capacity: usize, lean: bool) -> MlpTape<T> {
+        let widths = &self.sizes[1..self.sizes.len() - 1];
+        let hidden = widths
+            .iter()
+            .enumerate()
+            .map(|(l, &w)| if lean && l == 0 { Vec::new() } else { vec![T::default(); capacity * w] })
+            .collect();
         let input = if self.input.is_some() { vec![T::default(); capacity * self.input_dim()] } else { Vec::new() };
-        MlpTape { capacity, rows: 0, input, hidden, output: vec![T::default(); capacity * self.output_dim()] }
+        MlpTape { capacity, rows: 0, input, hidden, output: vec![T::default(); capacity * self.output_dim()], lean }
+    }
+
+    /// Whether a lean tape leaves out the first hidden layer: when there
+    /// is one, its activation is cheap to apply, and its inputs are few.
+    ///
+    /// A tape read back from memory costs a store and a load per value,
+    /// while recomputing the first layer costs `input_dim` multiply-adds
+    /// per value on inputs the tape keeps anyway; below
+    /// [`LEAN_INPUTS`] inputs the product is the cheaper of the two. An
+    /// activation through libm (`tanh`) would cost more than the memory.
+    pub fn recomputes_first_layer(&self) -> bool {
+        self.num_layers() > 1 && self.activation == Activation::Relu && self.input_dim() <= LEAN_INPUTS
+    }
+
+    /// The values per row a tape keeps: the hidden widths (all but the
+    /// first in a lean tape), the output and the mapped inputs if any.
+    pub fn tape_width(&self, lean: bool) -> usize {
+        let widths = &self.sizes[1..self.sizes.len() - 1];
+        let skipped = if lean && self.recomputes_first_layer() { widths[0] } else { 0 };
+        let mapped = if self.input.is_some() { self.input_dim() } else { 0 };
+        widths.iter().sum::<usize>() - skipped + self.output_dim() + mapped
     }
 
     /// Reverse-pass scratch for batches of up to `capacity` rows.
     pub fn new_scratch<T: NetScalar>(&self, capacity: usize) -> MlpScratch<T> {
         let len = capacity * self.max_width();
-        MlpScratch { a: vec![T::default(); len], b: vec![T::default(); len] }
+        let first = if self.recomputes_first_layer() { capacity * self.sizes[1] } else { 0 };
+        MlpScratch { a: vec![T::default(); len], b: vec![T::default(); len], first: vec![T::default(); first] }
     }
 
     /// Scratch for [`Mlp::forward_one`].
@@ -256,19 +310,9 @@ impl Mlp {
         let rows = x.nrows();
         assert_eq!(x.ncols(), self.input_dim(), "input width");
         assert!(rows <= tape.capacity, "batch larger than tape capacity");
+        assert!(!tape.lean, "a lean tape is written by forward_streamed");
         tape.rows = rows;
-        let x = match &self.input {
-            None => x,
-            Some(map) => {
-                let mapped = &mut tape.input[..rows * self.input_dim()];
-                for (j, col) in mapped.chunks_exact_mut(rows).enumerate() {
-                    for (i, v) in col.iter_mut().enumerate() {
-                        *v = T::from_f64(map.apply(j, x[(i, j)].to_f64()));
-                    }
-                }
-                MatRef::from_column_major_slice(&tape.input[..rows * self.input_dim()], rows, self.input_dim())
-            }
-        };
+        let x = self.map_inputs(x, &mut tape.input);
         let last = self.num_layers() - 1;
         for l in 0..=last {
             let layer = self.layer(l);
@@ -295,16 +339,13 @@ impl Mlp {
         tape: &mut MlpTape<T>,
         scratch: &mut MlpScratch<T>,
     ) {
-        if self.input.is_some() {
-            // The mapped inputs are written to the tape first anyway.
-            return self.forward_with(params, x, tape);
-        }
         assert_eq!(params.len(), self.num_params(), "parameter count");
         let rows = x.nrows();
         assert_eq!(x.ncols(), self.input_dim(), "input width");
         assert!(rows <= tape.capacity, "batch larger than tape capacity");
         assert!(rows * self.max_width() <= scratch.a.len(), "batch larger than scratch capacity");
         tape.rows = rows;
+        let x = self.map_inputs(x, &mut tape.input);
         let last = self.num_layers() - 1;
         let (mut current, mut next) = (&mut scratch.a, &mut scratch.b);
         for l in 0..=last {
@@ -320,9 +361,25 @@ impl Mlp {
             if l == last {
                 break;
             }
-            copy_streaming(&mut tape.hidden[l][..rows * layer.outputs], out);
+            if !(tape.lean && l == 0) {
+                copy_streaming(&mut tape.hidden[l][..rows * layer.outputs], out);
+            }
             std::mem::swap(&mut current, &mut next);
         }
+    }
+
+    /// The first layer's input: `x` itself, or `x` through the input map,
+    /// written to `mapped` (the tape's, which the reverse pass reads).
+    fn map_inputs<'x, T: NetScalar>(&self, x: MatRef<'x, T>, mapped: &'x mut [T]) -> MatRef<'x, T> {
+        let Some(map) = &self.input else { return x };
+        let rows = x.nrows();
+        let mapped = &mut mapped[..rows * self.input_dim()];
+        for (j, col) in mapped.chunks_exact_mut(rows).enumerate() {
+            for (i, v) in col.iter_mut().enumerate() {
+                *v = T::from_f64(map.apply(j, x[(i, j)].to_f64()));
+            }
+        }
+        MatRef::from_column_major_slice(mapped, rows, self.input_dim())
     }
 
     /// One layer forward: `out = input W`, then the bias and the activation
@@ -404,6 +461,11 @@ impl Mlp {
             Some(_) => MatRef::from_column_major_slice(&tape.input[..rows * self.input_dim()], rows, self.input_dim()),
         };
         let last = self.num_layers() - 1;
+        if tape.lean {
+            assert!(rows * self.sizes[1] <= scratch.first.len(), "scratch made for another network");
+            self.layer_forward(params, &self.layer(0), false, x, &mut scratch.first[..rows * self.sizes[1]]);
+        }
+        let hidden = |k: usize| if tape.lean && k == 0 { &scratch.first } else { &tape.hidden[k] };
         scratch.a[..d_out.len()].copy_from_slice(d_out);
         if let Some(map) = &self.output {
             for (col, s) in scratch.a[..d_out.len()].chunks_exact_mut(rows).zip(&map.scale) {
@@ -417,7 +479,7 @@ impl Mlp {
             let input = if l == 0 {
                 x
             } else {
-                MatRef::from_column_major_slice(&tape.hidden[l - 1][..rows * layer.inputs], rows, layer.inputs)
+                MatRef::from_column_major_slice(&hidden(l - 1)[..rows * layer.inputs], rows, layer.inputs)
             };
             if let Some(g) = grad.as_deref_mut() {
                 let (gw, gb) = g[layer.weight..layer.bias + layer.outputs].split_at_mut(layer.inputs * layer.outputs);
@@ -460,7 +522,7 @@ impl Mlp {
             );
             // The layer below's cotangent goes back into `a`: `delta` is spent.
             let (below, next) = (&scratch.b[..width], &mut scratch.a[..width]);
-            let y = &tape.hidden[l - 1][..width];
+            let y = &hidden(l - 1)[..width];
             match grad.as_deref_mut() {
                 Some(g) => {
                     let under = self.layer(l - 1);

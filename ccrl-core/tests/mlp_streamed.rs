@@ -1,6 +1,7 @@
 //! The forward pass that writes its tape with streaming stores records the
 //! same tape as the ordinary one, bit for bit: the same outputs, and the
-//! same reverse pass from it.
+//! same reverse pass from it. So does a lean tape, whose first hidden layer
+//! the reverse pass recomputes.
 
 use ccrl_core::activation::Activation;
 use ccrl_core::input_map::InputMap;
@@ -15,23 +16,34 @@ fn random_vec<T: NetScalar>(seed: u64, len: usize) -> Vec<T> {
     (0..len).map(|_| T::from_f64(2.0 * rng.random::<f64>() - 1.0)).collect()
 }
 
+/// How a test's forward pass records its tape.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Form {
+    Plain,
+    Streamed,
+    /// Streamed into a lean tape.
+    Lean,
+}
+
 /// Outputs, weight gradient and input gradient after a forward pass of
-/// `rows` rows, streamed or not, through tapes and scratch of `capacity`.
-fn passes<T: NetScalar>(net: &Mlp, rows: usize, capacity: usize, streamed: bool) -> [Vec<T>; 3] {
+/// `rows` rows in `form`, through tapes and scratch of `capacity`.
+fn passes<T: NetScalar>(net: &Mlp, rows: usize, capacity: usize, form: Form) -> [Vec<T>; 3] {
     let params: Vec<T> = net.params().iter().map(|&p| T::from_f64(p)).collect();
     let x = random_vec::<T>(11, rows * net.input_dim());
     let d_out = random_vec::<T>(12, rows * net.output_dim());
     let xm = MatRef::from_column_major_slice(&x, rows, net.input_dim());
-    let (mut tape, mut scratch) = (net.new_tape::<T>(capacity), net.new_scratch::<T>(capacity));
+    let mut tape = if form == Form::Lean { net.new_lean_tape::<T>(capacity) } else { net.new_tape::<T>(capacity) };
+    assert_eq!(tape.is_lean(), form == Form::Lean && net.recomputes_first_layer());
+    let mut scratch = net.new_scratch::<T>(capacity);
     // An earlier, larger batch leaves its values in the tape and scratch:
     // none may leak into this one.
     let wide = random_vec::<T>(13, capacity * net.input_dim());
     let wide = MatRef::from_column_major_slice(&wide, capacity, net.input_dim());
     net.forward_streamed(&params, wide, &mut tape, &mut scratch);
-    if streamed {
-        net.forward_streamed(&params, xm, &mut tape, &mut scratch);
-    } else {
+    if form == Form::Plain {
         net.forward_with(&params, xm, &mut tape);
+    } else {
+        net.forward_streamed(&params, xm, &mut tape, &mut scratch);
     }
     let outputs = tape.output().to_vec();
     let (mut grad, mut dx) = (vec![T::default(); net.num_params()], vec![T::default(); rows * net.input_dim()]);
@@ -44,10 +56,13 @@ fn bits<T: NetScalar>(v: &[T]) -> Vec<u64> {
 }
 
 fn assert_same<T: NetScalar>(net: &Mlp, rows: usize, capacity: usize) {
-    let (plain, streamed) = (passes::<T>(net, rows, capacity, false), passes::<T>(net, rows, capacity, true));
-    for (what, (a, b)) in ["outputs", "weight gradient", "input gradient"].iter().zip(plain.iter().zip(&streamed)) {
-        assert!(a.iter().any(|v| v.to_f64() != 0.0), "{what}: all zero, nothing compared");
-        assert_eq!(bits(a), bits(b), "{what} of {:?}, {rows} rows", net.sizes());
+    let plain = passes::<T>(net, rows, capacity, Form::Plain);
+    for form in [Form::Streamed, Form::Lean] {
+        let other = passes::<T>(net, rows, capacity, form);
+        for (what, (a, b)) in ["outputs", "weight gradient", "input gradient"].iter().zip(plain.iter().zip(&other)) {
+            assert!(a.iter().any(|v| v.to_f64() != 0.0), "{what}: all zero, nothing compared");
+            assert_eq!(bits(a), bits(b), "{what} of {:?}, {rows} rows, {form:?}", net.sizes());
+        }
     }
 }
 
@@ -58,7 +73,11 @@ fn streamed_tapes_give_the_same_passes_bit_for_bit() {
         Mlp::new(&[3, 64, 64, 1], Activation::Relu, &mut rng).unwrap(),
         Mlp::new(&[4, 7, 5, 9, 2], Activation::Tanh, &mut rng).unwrap(),
         Mlp::new(&[2, 1], Activation::Relu, &mut rng).unwrap(),
+        Mlp::new(&[16, 8, 3], Activation::Relu, &mut rng).unwrap(),
+        Mlp::new(&[17, 8, 3], Activation::Relu, &mut rng).unwrap(),
     ];
+    let lean: Vec<bool> = nets.iter().map(Mlp::recomputes_first_layer).collect();
+    assert_eq!(lean, [true, false, false, true, false], "which networks leave their first layer out");
     for net in &nets {
         for (rows, capacity) in [(256, 256), (37, 40), (1, 3)] {
             assert_same::<f32>(net, rows, capacity);
@@ -73,7 +92,9 @@ fn streamed_forward_with_maps_matches_the_ordinary_one() {
     let mut net = Mlp::new(&[3, 16, 16, 2], Activation::Relu, &mut rng).unwrap();
     net.set_input_map(Some(InputMap::new(vec![1.0, -2.0, 0.5], vec![2.0, 0.5, 3.0], 3).unwrap())).unwrap();
     net.set_output_map(Some(InputMap::new(vec![10.0, -1.0], vec![4.0, 0.25], 2).unwrap())).unwrap();
+    assert!(net.recomputes_first_layer());
     assert_same::<f32>(&net, 50, 64);
+    assert_same::<f64>(&net, 50, 64);
     net.set_input_map(None).unwrap();
     assert_same::<f32>(&net, 50, 64);
 }

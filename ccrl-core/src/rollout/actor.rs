@@ -26,26 +26,32 @@ pub(super) struct ActorPasses<T> {
 }
 
 impl<T: NetScalar> ActorPasses<T> {
-    /// Room for `cap` trajectories of `horizon` steps.
-    pub(super) fn new(actor: &Actor, cap: usize, horizon: usize) -> Self {
+    /// Room for `cap` trajectories of `horizon` steps; `stored` says
+    /// whether the tapes are kept from the forward to the reverse phase
+    /// (then they are lean, [`Mlp::new_lean_tape`], and every forward pass
+    /// is streamed).
+    ///
+    /// [`Mlp::new_lean_tape`]: crate::mlp::Mlp::new_lean_tape
+    pub(super) fn new(actor: &Actor, cap: usize, horizon: usize, stored: bool) -> Self {
         let (n, m) = (actor.net.input_dim(), actor.net.output_dim());
+        let tape = |_| if stored { actor.net.new_lean_tape(cap) } else { actor.net.new_tape(cap) };
         Self {
             cap,
             n,
             params: Vec::with_capacity(actor.net.num_params()),
             inputs: vec![T::default(); (horizon + 1) * cap * n],
-            tapes: (0..=horizon).map(|_| actor.net.new_tape(cap)).collect(),
+            tapes: (0..=horizon).map(tape).collect(),
             scratch: actor.net.new_scratch(cap),
             cotangent: vec![T::default(); cap * m],
             dx: vec![T::default(); cap * n],
         }
     }
 
-    /// About the bytes of [`ActorPasses::new`]'s activations.
-    pub(super) fn bytes(actor: &Actor, cap: usize, horizon: usize) -> f64 {
+    /// About the bytes of [`ActorPasses::new`]'s inputs and tapes.
+    pub(super) fn bytes(actor: &Actor, cap: usize, horizon: usize, stored: bool) -> f64 {
         let net_bytes = std::mem::size_of::<T>() as f64;
-        let width = actor.net.sizes().iter().sum::<usize>() as f64;
-        net_bytes * (horizon as f64 + 1.0) * cap as f64 * (actor.net.input_dim() as f64 + width)
+        let width = (actor.net.input_dim() + actor.net.tape_width(stored)) as f64;
+        net_bytes * (horizon as f64 + 1.0) * cap as f64 * width
     }
 
     /// Takes the actor's current weights, in `T`.

@@ -22,7 +22,9 @@ use rayon::prelude::*;
 /// It keeps one workspace per chunk between the forward and the reverse
 /// phase, and between calls, so repeated runs allocate almost nothing; the
 /// actor's stored activations take about `8 M (N + 1) (sum of widths)`
-/// bytes ([`Rollout::workspace_bytes`]). When that does not fit, it keeps
+/// bytes in f64 ([`Rollout::workspace_bytes`]), less the first hidden
+/// layer's when the reverse pass recomputes it
+/// ([`crate::mlp::Mlp::recomputes_first_layer`]). When that does not fit, it keeps
 /// one workspace per thread and recomputes each chunk's forward pass in
 /// the reverse phase ([`Storage`]), with the same results.
 pub struct Rollout<'a, S: System, C> {
@@ -81,17 +83,28 @@ impl<'a, S: System, C: Send> Rollout<'a, S, C> {
     /// About the bytes the workspaces of a run with `actor` and `objective`
     /// take when every chunk's is kept: they grow with `M N`.
     pub fn workspace_bytes<O: Objective<Chunk = C>>(&self, actor: &Actor, objective: &O) -> f64 {
-        let per_chunk = match self.settings.precision {
-            Precision::F64 => Workspace::<f64, C>::bytes(self.system, &self.settings, actor, objective),
-            Precision::F32 => Workspace::<f32, C>::bytes(self.system, &self.settings, actor, objective),
-        };
-        self.settings.chunks() as f64 * per_chunk
+        self.settings.chunks() as f64 * self.chunk_bytes(actor, objective, true)
+    }
+
+    /// About the bytes of one chunk's workspace, in the stored form or not.
+    fn chunk_bytes<O: Objective<Chunk = C>>(&self, actor: &Actor, objective: &O, stored: bool) -> f64 {
+        match self.settings.precision {
+            Precision::F64 => Workspace::<f64, C>::bytes(self.system, &self.settings, actor, objective, stored),
+            Precision::F32 => Workspace::<f32, C>::bytes(self.system, &self.settings, actor, objective, stored),
+        }
+    }
+
+    /// Whether the reverse phase recomputes each chunk's forward pass
+    /// ([`Storage::recomputes`]).
+    fn recomputes<O: Objective<Chunk = C>>(&self, actor: &Actor, objective: &O) -> Result<bool> {
+        let per_chunk = |stored| self.chunk_bytes(actor, objective, stored);
+        self.storage.recomputes(&self.settings, per_chunk(true), per_chunk(false))
     }
 
     /// Fails, naming the sizes to lower, when the workspaces do not fit in
     /// what the machine can give, in the form [`Storage`] chooses.
     pub fn check_memory<O: Objective<Chunk = C>>(&self, actor: &Actor, objective: &O) -> Result<()> {
-        self.storage.recomputes(&self.settings, self.workspace_bytes(actor, objective)).map(|_| ())
+        self.recomputes(actor, objective).map(|_| ())
     }
 
     /// Runs iteration `iteration` of seed `seed`: simulates every chunk and
@@ -108,7 +121,7 @@ impl<'a, S: System, C: Send> Rollout<'a, S, C> {
     ) -> Result<RolloutRun<O::Totals>> {
         Error::check_dim("actor input", self.system.state_dim(), actor.net.input_dim())?;
         Error::check_dim("actor output", self.system.action_dim(), actor.net.output_dim())?;
-        let recompute = self.storage.recomputes(&self.settings, self.workspace_bytes(actor, objective))?;
+        let recompute = self.recomputes(actor, objective)?;
         let width = if recompute { pool_width(&self.settings) } else { self.settings.chunks() };
         let (system, initial, settings) = (self.system, self.initial, &self.settings);
         let pass = Pass { system, initial, settings, actor, objective, seed, iteration };
@@ -128,7 +141,7 @@ impl<S: System, O: Objective> Pass<'_, S, O> {
         recompute: bool,
         decide: impl FnOnce(&[bool], &O::Totals) -> Vec<O::Head>,
     ) -> RolloutRun<O::Totals> {
-        spaces.prepare(self.system, self.settings, self.actor, self.objective, width);
+        spaces.prepare(self.system, self.settings, self.actor, self.objective, (width, !recompute));
         let (safe, totals) = self.forward_phase(spaces);
         let heads = decide(&safe, &totals);
         let gradients = self.reverse_phase(spaces, recompute, &heads);

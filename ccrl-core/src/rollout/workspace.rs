@@ -27,63 +27,72 @@ impl<T: NetScalar, C> Workspace<T, C> {
         settings: &RolloutSettings,
         actor: &Actor,
         objective: &O,
+        stored: bool,
     ) -> Self {
         let (cap, horizon) = (settings.chunk_size, settings.horizon);
         Self {
             paths: Trajectories::for_system(system, horizon, cap),
-            actor: ActorPasses::new(actor, cap, horizon),
+            actor: ActorPasses::new(actor, cap, horizon, stored),
             adjoint: Adjoint::new(system, actor, cap),
             method: objective.new_chunk(cap),
         }
     }
 
     /// About the bytes of one workspace: what grows with the chunk and
-    /// the horizon.
+    /// the horizon; `stored` as in [`Workspaces::prepare`].
     pub(super) fn bytes<S: System, O: Objective>(
         system: &S,
         settings: &RolloutSettings,
         actor: &Actor,
         objective: &O,
+        stored: bool,
     ) -> f64 {
         let (n, m, q) = (system.state_dim(), system.action_dim(), system.noise_dim());
         let (cap, horizon) = (settings.chunk_size, settings.horizon);
         Trajectories::bytes((n, m, q), horizon, cap)
-            + ActorPasses::<T>::bytes(actor, cap, horizon)
+            + ActorPasses::<T>::bytes(actor, cap, horizon, stored)
             + objective.chunk_bytes(cap)
     }
 }
 
 /// The workspaces of one number type (one per chunk, or a pool of one per
-/// thread), and the actor shape they were made for.
+/// thread), and the actor shape and form they were made for.
 pub(super) struct Workspaces<T, C> {
     pub(super) chunks: Vec<Workspace<T, C>>,
     shape: Vec<usize>,
+    stored: bool,
 }
 
 impl<T, C> Default for Workspaces<T, C> {
     fn default() -> Self {
-        Self { chunks: Vec::new(), shape: Vec::new() }
+        Self { chunks: Vec::new(), shape: Vec::new(), stored: false }
     }
 }
 
 impl<T: NetScalar, C: Send> Workspaces<T, C> {
     /// Makes `width` workspaces that fit `actor` and `objective`, reusing
-    /// the current ones when they do.
+    /// the current ones when they do; `stored` says whether they are kept
+    /// from the forward to the reverse phase (the stored form, whose tapes
+    /// are lean) or reused for every chunk in turn.
     pub(super) fn prepare<S: System, O: Objective<Chunk = C>>(
         &mut self,
         system: &S,
         settings: &RolloutSettings,
         actor: &Actor,
         objective: &O,
-        width: usize,
+        (width, stored): (usize, bool),
     ) {
         let fits = self.chunks.len() == width
+            && self.stored == stored
             && self.shape == actor.net.sizes()
             && self.chunks.iter().all(|ws| objective.fits(&ws.method));
         if !fits {
-            self.chunks =
-                (0..width).into_par_iter().map(|_| Workspace::new(system, settings, actor, objective)).collect();
+            self.chunks = (0..width)
+                .into_par_iter()
+                .map(|_| Workspace::new(system, settings, actor, objective, stored))
+                .collect();
             self.shape = actor.net.sizes().to_vec();
+            self.stored = stored;
         }
     }
 }
