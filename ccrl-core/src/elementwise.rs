@@ -6,8 +6,9 @@
 //! `f32`. Each pass here runs inside [`wide`], which picks at run time the
 //! widest vector instructions the processor has and compiles the pass for
 //! them. The arithmetic is the same operation on the same elements in the
-//! same order (nothing is fused or reassociated), so the results are the
-//! same bit for bit on any processor.
+//! same order (no multiply and add is contracted, nothing reassociated), so
+//! the results are the same bit for bit on any processor. Passes may share
+//! a sweep over memory: the slope and the bias gradient are one.
 
 use crate::activation::Activation;
 use crate::scalar::NetScalar;
@@ -56,9 +57,11 @@ pub fn scale_by_slope_and_sum<T: NetScalar>(
 ) {
     wide(
         #[inline(always)]
-        || {
-            slope_into(out, d, y, act);
-            column_sums_into(out, rows, sums);
+        || match act {
+            Activation::Relu => gate_and_sum_columns(out, (d, y), rows, sums, relu_gate),
+            Activation::Tanh => {
+                gate_and_sum_columns(out, (d, y), rows, sums, |dv, yv: T| dv * yv.slope_from_output(act))
+            }
         },
     )
 }
@@ -109,33 +112,81 @@ pub fn column_sum<T: NetScalar>(col: &[T]) -> T {
 /// The accumulators of [`column_sum`].
 const LANES: usize = 8;
 
-/// [`add_column_sums`], four columns side by side: each column's sum is a
-/// chain of dependent additions, and four chains keep the adder busy.
+/// Columns summed side by side: each column's sum is a chain of dependent
+/// additions, and eight chains keep both adders busy.
+const SIDE: usize = 8;
+
+/// [`add_column_sums`], [`SIDE`] columns side by side.
 #[inline(always)]
 fn column_sums_into<T: NetScalar>(d: &[T], rows: usize, sums: &mut [T]) {
-    let mut groups = d.chunks_exact(rows * 4);
-    let mut sum_groups = sums.chunks_exact_mut(4);
+    let mut groups = d.chunks_exact(rows * SIDE);
+    let mut sum_groups = sums.chunks_exact_mut(SIDE);
     for (group, total) in (&mut groups).zip(&mut sum_groups) {
-        let (c0, rest) = group.split_at(rows);
-        let (c1, rest) = rest.split_at(rows);
-        let (c2, c3) = rest.split_at(rows);
-        let ((a0, t0), (a1, t1)) = (c0.as_chunks::<LANES>(), c1.as_chunks::<LANES>());
-        let ((a2, t2), (a3, t3)) = (c2.as_chunks::<LANES>(), c3.as_chunks::<LANES>());
-        let mut acc = [[T::default(); LANES]; 4];
-        for (((x0, x1), x2), x3) in a0.iter().zip(a1).zip(a2).zip(a3) {
-            for k in 0..LANES {
-                acc[0][k] += x0[k];
-                acc[1][k] += x1[k];
-                acc[2][k] += x2[k];
-                acc[3][k] += x3[k];
+        let cols: [_; SIDE] = std::array::from_fn(|c| group[c * rows..(c + 1) * rows].as_chunks::<LANES>());
+        let mut acc = [[T::default(); LANES]; SIDE];
+        for i in 0..cols[0].0.len() {
+            for (a, (chunks, _)) in acc.iter_mut().zip(&cols) {
+                for k in 0..LANES {
+                    a[k] += chunks[i][k];
+                }
             }
         }
-        for ((t, acc), tail) in total.iter_mut().zip(acc).zip([t0, t1, t2, t3]) {
-            *t += lanes_total(acc, tail.iter().copied());
+        for ((t, a), (_, tail)) in total.iter_mut().zip(acc).zip(&cols) {
+            *t += lanes_total(a, tail.iter().copied());
         }
     }
     for (col, t) in groups.remainder().chunks_exact(rows).zip(sum_groups.into_remainder()) {
         *t += column_sum(col);
+    }
+}
+
+/// [`scale_by_slope_and_sum`] in one sweep, [`SIDE`] columns side by side:
+/// each scaled value is stored and added to its column's lane while still
+/// in a register, instead of being read back by a second pass. Every sum
+/// gets [`column_sum`]'s additions in its order.
+#[inline(always)]
+fn gate_and_sum_columns<T: NetScalar>(
+    out: &mut [T],
+    (d, y): (&[T], &[T]),
+    rows: usize,
+    sums: &mut [T],
+    gate: impl Fn(T, T) -> T,
+) {
+    let group = rows * SIDE;
+    let whole = rows - rows % LANES;
+    let groups = out.chunks_exact_mut(group).zip(d.chunks_exact(group).zip(y.chunks_exact(group)));
+    for ((og, (dg, yg)), total) in groups.zip(sums.chunks_exact_mut(SIDE)) {
+        let (mut cols, mut acc) = (og.chunks_exact_mut(rows), [[T::default(); LANES]; SIDE]);
+        let outs: [&mut [T]; SIDE] = std::array::from_fn(|_| cols.next().expect("SIDE columns in a group"));
+        let ds: [_; SIDE] = std::array::from_fn(|c| dg[c * rows..(c + 1) * rows].as_chunks::<LANES>());
+        let ys: [_; SIDE] = std::array::from_fn(|c| yg[c * rows..(c + 1) * rows].as_chunks::<LANES>());
+        for i in 0..whole / LANES {
+            for c in 0..SIDE {
+                let (dx, yx) = (&ds[c].0[i], &ys[c].0[i]);
+                let mut v = [T::default(); LANES];
+                for k in 0..LANES {
+                    v[k] = gate(dx[k], yx[k]);
+                    acc[c][k] += v[k];
+                }
+                outs[c][i * LANES..(i + 1) * LANES].copy_from_slice(&v);
+            }
+        }
+        for (c, (oc, t)) in outs.into_iter().zip(total).enumerate() {
+            for (o, (&dv, &yv)) in oc[whole..].iter_mut().zip(ds[c].1.iter().zip(ys[c].1)) {
+                *o = gate(dv, yv);
+            }
+            *t += lanes_total(acc[c], oc[whole..].iter().copied());
+        }
+    }
+    // The columns left over, one at a time.
+    let done = sums.len() / SIDE * SIDE;
+    let (o, d, y) = (&mut out[done * rows..], &d[done * rows..], &y[done * rows..]);
+    let columns = o.chunks_exact_mut(rows).zip(d.chunks_exact(rows).zip(y.chunks_exact(rows)));
+    for ((oc, (dc, yc)), t) in columns.zip(&mut sums[done..]) {
+        for (ov, (&dv, &yv)) in oc.iter_mut().zip(dc.iter().zip(yc)) {
+            *ov = gate(dv, yv);
+        }
+        *t += column_sum(oc);
     }
 }
 
@@ -186,8 +237,11 @@ mod tests {
     #[test]
     fn columns_side_by_side_sum_as_one_column_at_a_time_bit_for_bit() {
         let rows = 37;
-        // Nine columns: two whole groups of four side by side and one left over.
-        for (act, cols) in [(Activation::Relu, 9), (Activation::Tanh, 9), (Activation::Relu, 3)] {
+        // Two whole groups of eight side by side and one column left over;
+        // one group and three left over; only columns left over.
+        for (act, cols) in
+            [(Activation::Relu, 17), (Activation::Tanh, 17), (Activation::Relu, 11), (Activation::Relu, 3)]
+        {
             let y: Vec<f32> = column(rows * cols, 1).iter().map(|v| v.tanh()).collect();
             let d = column(rows * cols, 2);
             let (mut fused, mut sums_fused) = (vec![0f32; d.len()], vec![0.5f32; cols]);
@@ -204,6 +258,9 @@ mod tests {
             }
             assert_eq!(fused, apart, "{act:?}: scaled cotangents");
             assert_eq!(sums_fused, sums_apart, "{act:?}, {cols} columns: column sums");
+            let mut sums_side = vec![0.5f32; cols];
+            add_column_sums(&apart, rows, &mut sums_side);
+            assert_eq!(sums_side, sums_apart, "{cols} columns side by side");
             assert!(fused != d, "{act:?}: the slope changed nothing, so the check proves nothing");
         }
     }
