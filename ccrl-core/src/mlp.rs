@@ -83,6 +83,9 @@ pub struct MlpScratch<T = f64> {
     b: Vec<T>,
     /// The first hidden layer recomputed for a lean tape.
     first: Vec<T>,
+    /// The first layer's weight gradient, transposed, when its inputs are
+    /// few ([`Mlp::narrow_first_gradient`]).
+    narrow: Vec<T>,
 }
 
 /// The most inputs at which [`Mlp::recomputes_first_layer`] holds.
@@ -270,6 +273,15 @@ impl Mlp {
         self.num_layers() > 1 && self.activation == Activation::Relu && self.input_dim() <= LEAN_INPUTS
     }
 
+    /// Whether the first layer's weight gradient `X^T D` (`inputs x width`)
+    /// is taken as its transpose `D^T X` into scratch and then added: with
+    /// few inputs, the product vectorises along the layer's width instead
+    /// of along its inputs, and runs several times faster. Each entry is
+    /// the same sum in the same order, added to the gradient the same way.
+    fn narrow_first_gradient(&self) -> bool {
+        self.input_dim() <= LEAN_INPUTS && self.input_dim() < self.sizes[1]
+    }
+
     /// The values per row a tape keeps: the hidden widths (all but the
     /// first in a lean tape), the output and the mapped inputs if any.
     pub fn tape_width(&self, lean: bool) -> usize {
@@ -283,7 +295,9 @@ impl Mlp {
     pub fn new_scratch<T: NetScalar>(&self, capacity: usize) -> MlpScratch<T> {
         let len = capacity * self.max_width();
         let first = if self.recomputes_first_layer() { capacity * self.sizes[1] } else { 0 };
-        MlpScratch { a: vec![T::default(); len], b: vec![T::default(); len], first: vec![T::default(); first] }
+        let narrow = if self.narrow_first_gradient() { self.sizes[0] * self.sizes[1] } else { 0 };
+        let zeros = |len| vec![T::default(); len];
+        MlpScratch { a: zeros(len), b: zeros(len), first: zeros(first), narrow: zeros(narrow) }
     }
 
     /// Scratch for [`Mlp::forward_one`].
@@ -483,12 +497,16 @@ impl Mlp {
             };
             if let Some(g) = grad.as_deref_mut() {
                 let (gw, gb) = g[layer.weight..layer.bias + layer.outputs].split_at_mut(layer.inputs * layer.outputs);
-                T::gemm(
-                    MatMut::from_column_major_slice_mut(gw, layer.inputs, layer.outputs),
-                    true,
-                    input.transpose(),
-                    delta,
-                );
+                if l == 0 && self.narrow_first_gradient() {
+                    add_transposed_product(gw, delta, input, &mut scratch.narrow);
+                } else {
+                    T::gemm(
+                        MatMut::from_column_major_slice_mut(gw, layer.inputs, layer.outputs),
+                        true,
+                        input.transpose(),
+                        delta,
+                    );
+                }
                 // A hidden layer's bias gradient was summed as its
                 // cotangent came through the activation, below.
                 if l == last {
@@ -566,6 +584,18 @@ impl Mlp {
 }
 
 /// The weight matrix of `layer` inside a flat parameter vector.
+/// `g += xᵀ d` (`g` is `x.ncols() x d.ncols()`, column-major), computed as
+/// `t = dᵀ x` into `t` and then added entry by entry.
+fn add_transposed_product<T: NetScalar>(g: &mut [T], d: MatRef<'_, T>, x: MatRef<'_, T>, t: &mut [T]) {
+    let (inputs, outputs) = (x.ncols(), d.ncols());
+    T::gemm(MatMut::from_column_major_slice_mut(t, outputs, inputs), false, d.transpose(), x);
+    for (j, col) in g.chunks_exact_mut(inputs).enumerate() {
+        for (i, v) in col.iter_mut().enumerate() {
+            *v += t[j + outputs * i];
+        }
+    }
+}
+
 fn weight<'p, T: NetScalar>(params: &'p [T], layer: &Layer) -> MatRef<'p, T> {
     MatRef::from_column_major_slice(&params[layer.weight..layer.bias], layer.inputs, layer.outputs)
 }
@@ -584,4 +614,35 @@ fn dot(x: &[f64], y: &[f64]) -> f64 {
     }
     let tail: f64 = xr.iter().zip(yr).map(|(a, b)| a * b).sum();
     (acc[0] + acc[1]) + (acc[2] + acc[3]) + tail
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use faer::Mat;
+
+    /// The transposed product added entry by entry gives the gradient the
+    /// accumulating product gives, bit for bit, in both number types.
+    fn assert_transposed_product_matches<T: NetScalar>(rows: usize, inputs: usize, outputs: usize) {
+        let value = |k: usize, scale: f64| T::from_f64(((k as f64 * 0.7123).sin() * scale * 1e3).round() / 1e3);
+        let x = Mat::<T>::from_fn(rows, inputs, |i, j| value(i * 31 + j, 2.0));
+        let d = Mat::<T>::from_fn(rows, outputs, |i, j| value(i * 17 + j * 5 + 3, 0.01));
+        let start: Vec<T> = (0..inputs * outputs).map(|k| value(k + 7, 0.5)).collect();
+        let mut plain = start.clone();
+        let view = MatMut::from_column_major_slice_mut(&mut plain, inputs, outputs);
+        T::gemm(view, true, x.as_ref().transpose(), d.as_ref());
+        let (mut narrow, mut scratch) = (start.clone(), vec![T::default(); inputs * outputs]);
+        add_transposed_product(&mut narrow, d.as_ref(), x.as_ref(), &mut scratch);
+        let bits = |v: &[T]| v.iter().map(|x| x.to_f64().to_bits()).collect::<Vec<_>>();
+        assert!(plain != start, "the product added nothing: the check proves nothing");
+        assert_eq!(bits(&plain), bits(&narrow), "{rows} x {inputs} x {outputs}");
+    }
+
+    #[test]
+    fn the_narrow_first_gradient_is_the_plain_one_bit_for_bit() {
+        for (rows, inputs, outputs) in [(256, 3, 64), (37, 5, 8), (1, 16, 17), (100, 1, 3)] {
+            assert_transposed_product_matches::<f32>(rows, inputs, outputs);
+            assert_transposed_product_matches::<f64>(rows, inputs, outputs);
+        }
+    }
 }
