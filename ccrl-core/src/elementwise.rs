@@ -33,6 +33,88 @@ pub fn bias_activate_columns<T: NetScalar>(out: &mut [T], rows: usize, bias: &[T
     )
 }
 
+/// [`bias_activate_columns`] on a layer laid out transposed, one sample's
+/// `width` values after another: `out[j + width p] = act(out[j + width p]
+/// + bias[j])`.
+pub fn bias_activate_rows<T: NetScalar>(out: &mut [T], width: usize, bias: &[T], act: Activation) {
+    wide(
+        #[inline(always)]
+        || match act {
+            Activation::Relu => {
+                let zero = T::default();
+                for sample in out.chunks_exact_mut(width) {
+                    for (v, &b) in sample.iter_mut().zip(bias) {
+                        let z = *v + b;
+                        *v = if z > zero { z } else { zero };
+                    }
+                }
+            }
+            Activation::Tanh => {
+                for sample in out.chunks_exact_mut(width) {
+                    for (v, &b) in sample.iter_mut().zip(bias) {
+                        *v = (*v + b).activate(Activation::Tanh);
+                    }
+                }
+            }
+        },
+    )
+}
+
+/// [`scale_by_slope_and_sum`] on a layer laid out transposed (one sample's
+/// `width` values after another): `out = d act'` element by element, and
+/// each unit's sum over the samples added to `sums[j]`, with
+/// [`column_sum`]'s additions in its order (sample `p` in lane `p mod 8`).
+/// `lanes` is scratch of at least `8 width` values.
+pub fn scale_by_slope_and_sum_rows<T: NetScalar>(
+    out: &mut [T],
+    (d, y): (&[T], &[T]),
+    width: usize,
+    act: Activation,
+    (sums, lanes): (&mut [T], &mut [T]),
+) {
+    wide(
+        #[inline(always)]
+        || match act {
+            Activation::Relu => gate_and_sum_rows(out, (d, y), width, (sums, lanes), relu_gate),
+            Activation::Tanh => {
+                gate_and_sum_rows(out, (d, y), width, (sums, lanes), |dv, yv: T| dv * yv.slope_from_output(act))
+            }
+        },
+    )
+}
+
+/// [`scale_by_slope_and_sum_rows`]'s loops, for the caller's [`wide`].
+#[inline(always)]
+fn gate_and_sum_rows<T: NetScalar>(
+    out: &mut [T],
+    (d, y): (&[T], &[T]),
+    width: usize,
+    (sums, lanes): (&mut [T], &mut [T]),
+    gate: impl Fn(T, T) -> T,
+) {
+    let samples = out.len() / width;
+    let whole = samples - samples % LANES;
+    let lanes = &mut lanes[..LANES * width];
+    lanes.fill(T::default());
+    let rows = out.chunks_exact_mut(width).zip(d.chunks_exact(width).zip(y.chunks_exact(width)));
+    for (p, (o, (dp, yp))) in rows.enumerate() {
+        for (ov, (&dv, &yv)) in o.iter_mut().zip(dp.iter().zip(yp)) {
+            *ov = gate(dv, yv);
+        }
+        if p < whole {
+            let acc = &mut lanes[(p % LANES) * width..][..width];
+            acc.iter_mut().zip(o.iter()).for_each(|(a, &v)| *a += v);
+        }
+    }
+    for (j, s) in sums[..width].iter_mut().enumerate() {
+        let lane_values = (0..LANES).map(|k| lanes[k * width + j]);
+        let rest = (whole..samples).map(|p| out[p * width + j]);
+        let mut total = T::default();
+        lane_values.chain(rest).for_each(|v| total += v);
+        *s += total;
+    }
+}
+
 /// `out[i] = d[i] act'(x_i)` given the outputs `y[i] = act(x_i)`.
 ///
 /// Out of place on purpose: vectorised in place, the ReLU's "keep `d[i]`
@@ -110,7 +192,7 @@ pub fn column_sum<T: NetScalar>(col: &[T]) -> T {
 }
 
 /// The accumulators of [`column_sum`].
-const LANES: usize = 8;
+pub(crate) const LANES: usize = 8;
 
 /// Columns summed side by side: each column's sum is a chain of dependent
 /// additions, and eight chains keep both adders busy.
@@ -262,6 +344,39 @@ mod tests {
             add_column_sums(&apart, rows, &mut sums_side);
             assert_eq!(sums_side, sums_apart, "{cols} columns side by side");
             assert!(fused != d, "{act:?}: the slope changed nothing, so the check proves nothing");
+        }
+    }
+
+    /// The transposed layout's passes give, element by element and sum by
+    /// sum, what the column-major ones give, bit for bit.
+    #[test]
+    fn rows_layout_passes_match_the_columns_layout_bit_for_bit() {
+        let (samples, width) = (37, 11);
+        let at = |p: usize, j: usize| p + samples * j;
+        for act in [Activation::Relu, Activation::Tanh] {
+            let y: Vec<f32> = column(samples * width, 4).iter().map(|v| v.tanh()).collect();
+            let d = column(samples * width, 5);
+            let transpose =
+                |v: &[f32]| -> Vec<f32> { (0..samples * width).map(|k| v[at(k / width, k % width)]).collect() };
+            let (mut cols, mut col_sums) = (vec![0f32; d.len()], vec![0.25f32; width]);
+            scale_by_slope_and_sum(&mut cols, &d, &y, samples, act, &mut col_sums);
+            let (mut rows, mut row_sums, mut lanes) =
+                (vec![0f32; d.len()], vec![0.25f32; width], vec![1f32; 8 * width]);
+            scale_by_slope_and_sum_rows(
+                &mut rows,
+                (&transpose(&d), &transpose(&y)),
+                width,
+                act,
+                (&mut row_sums, &mut lanes),
+            );
+            assert_eq!(rows, transpose(&cols), "{act:?}: scaled cotangents");
+            assert_eq!(row_sums, col_sums, "{act:?}: sums");
+            let bias: Vec<f32> = (0..width).map(|j| 0.1 * j as f32 - 0.4).collect();
+            let mut by_cols = d.clone();
+            bias_activate_columns(&mut by_cols, samples, &bias, act);
+            let mut by_rows = transpose(&d);
+            bias_activate_rows(&mut by_rows, width, &bias, act);
+            assert_eq!(by_rows, transpose(&by_cols), "{act:?}: bias and activation");
         }
     }
 

@@ -16,7 +16,10 @@
 //! matrix `W_l` (`in x out`, column-major) followed by its bias `b_l`.
 
 use crate::activation::Activation;
-use crate::elementwise::{add_column_sums, bias_activate_columns, scale_by_slope, scale_by_slope_and_sum};
+use crate::elementwise::{
+    add_column_sums, bias_activate_columns, bias_activate_rows, scale_by_slope, scale_by_slope_and_sum,
+    scale_by_slope_and_sum_rows,
+};
 use crate::input_map::InputMap;
 use crate::scalar::NetScalar;
 use crate::stream_copy::copy_streaming;
@@ -86,6 +89,8 @@ pub struct MlpScratch<T = f64> {
     /// The first layer's weight gradient, transposed, when its inputs are
     /// few ([`Mlp::narrow_first_gradient`]).
     narrow: Vec<T>,
+    /// Lane sums of the first layer's bias gradient for a lean tape.
+    lanes: Vec<T>,
 }
 
 /// The most inputs at which [`Mlp::recomputes_first_layer`] holds.
@@ -297,7 +302,8 @@ impl Mlp {
         let first = if self.recomputes_first_layer() { capacity * self.sizes[1] } else { 0 };
         let narrow = if self.narrow_first_gradient() { self.sizes[0] * self.sizes[1] } else { 0 };
         let zeros = |len| vec![T::default(); len];
-        MlpScratch { a: zeros(len), b: zeros(len), first: zeros(first), narrow: zeros(narrow) }
+        let lanes = if self.recomputes_first_layer() { crate::elementwise::LANES * self.sizes[1] } else { 0 };
+        MlpScratch { a: zeros(len), b: zeros(len), first: zeros(first), narrow: zeros(narrow), lanes: zeros(lanes) }
     }
 
     /// Scratch for [`Mlp::forward_one`].
@@ -459,7 +465,7 @@ impl Mlp {
         tape: &MlpTape<T>,
         d_out: &[T],
         mut grad: Option<&mut [T]>,
-        d_x: Option<&mut [T]>,
+        mut d_x: Option<&mut [T]>,
         scratch: &mut MlpScratch<T>,
     ) {
         assert_eq!(params.len(), self.num_params(), "parameter count");
@@ -469,17 +475,14 @@ impl Mlp {
         if let Some(g) = grad.as_deref() {
             assert_eq!(g.len(), self.num_params(), "gradient size");
         }
-        let mut d_x = d_x;
+        if let Some(dx) = d_x.as_deref() {
+            assert_eq!(dx.len(), rows * self.input_dim(), "input cotangent size");
+        }
         let x = match &self.input {
             None => x,
             Some(_) => MatRef::from_column_major_slice(&tape.input[..rows * self.input_dim()], rows, self.input_dim()),
         };
         let last = self.num_layers() - 1;
-        if tape.lean {
-            assert!(rows * self.sizes[1] <= scratch.first.len(), "scratch made for another network");
-            self.layer_forward(params, &self.layer(0), false, x, &mut scratch.first[..rows * self.sizes[1]]);
-        }
-        let hidden = |k: usize| if tape.lean && k == 0 { &scratch.first } else { &tape.hidden[k] };
         scratch.a[..d_out.len()].copy_from_slice(d_out);
         if let Some(map) = &self.output {
             for (col, s) in scratch.a[..d_out.len()].chunks_exact_mut(rows).zip(&map.scale) {
@@ -487,13 +490,15 @@ impl Mlp {
                 col.iter_mut().for_each(|v| *v *= scale);
             }
         }
-        for l in (0..=last).rev() {
+        // A lean tape's first two layers go through `backward_lean_tail`.
+        let lowest = if tape.lean { 2 } else { 0 };
+        for l in (lowest..=last).rev() {
             let layer = self.layer(l);
             let delta = MatRef::from_column_major_slice(&scratch.a[..rows * layer.outputs], rows, layer.outputs);
             let input = if l == 0 {
                 x
             } else {
-                MatRef::from_column_major_slice(&hidden(l - 1)[..rows * layer.inputs], rows, layer.inputs)
+                MatRef::from_column_major_slice(&tape.hidden[l - 1][..rows * layer.inputs], rows, layer.inputs)
             };
             if let Some(g) = grad.as_deref_mut() {
                 let (gw, gb) = g[layer.weight..layer.bias + layer.outputs].split_at_mut(layer.inputs * layer.outputs);
@@ -515,21 +520,11 @@ impl Mlp {
             }
             if l == 0 {
                 if let Some(dx) = d_x.as_deref_mut() {
-                    assert_eq!(dx.len(), rows * layer.inputs, "input cotangent size");
-                    T::gemm(
-                        MatMut::from_column_major_slice_mut(dx, rows, layer.inputs),
-                        false,
-                        delta,
-                        weight(params, &layer).transpose(),
-                    );
-                    if let Some(map) = &self.input {
-                        for (col, s) in dx.chunks_exact_mut(rows).zip(&map.scale) {
-                            let inv = T::from_f64(1.0 / s);
-                            col.iter_mut().for_each(|v| *v *= inv);
-                        }
-                    }
+                    let w = weight(params, &layer).transpose();
+                    T::gemm(MatMut::from_column_major_slice_mut(dx, rows, layer.inputs), false, delta, w);
+                    self.unmap_input_gradient(dx, rows);
                 }
-                break;
+                return;
             }
             let width = rows * layer.inputs;
             T::gemm(
@@ -540,7 +535,7 @@ impl Mlp {
             );
             // The layer below's cotangent goes back into `a`: `delta` is spent.
             let (below, next) = (&scratch.b[..width], &mut scratch.a[..width]);
-            let y = &hidden(l - 1)[..width];
+            let y = &tape.hidden[l - 1][..width];
             match grad.as_deref_mut() {
                 Some(g) => {
                     let under = self.layer(l - 1);
@@ -548,6 +543,83 @@ impl Mlp {
                     scale_by_slope_and_sum(next, below, y, rows, self.activation, sums);
                 }
                 None => scale_by_slope(next, below, y, self.activation),
+            }
+        }
+        self.backward_lean_tail(params, x, (rows, last == 1), grad, d_x, scratch);
+    }
+
+    /// Layers 1 and 0 of a lean tape's reverse pass, from layer 1's
+    /// cotangent in `scratch.a`. The first hidden layer is recomputed
+    /// transposed (`width x rows`, one sample's values together), and the
+    /// cotangent below it is taken transposed too: then the products that
+    /// meet the few inputs run along the width, several times faster than
+    /// along the inputs. Every entry is the same sum in the same order.
+    fn backward_lean_tail<T: NetScalar>(
+        &self,
+        params: &[T],
+        x: MatRef<'_, T>,
+        (rows, top): (usize, bool),
+        mut grad: Option<&mut [T]>,
+        d_x: Option<&mut [T]>,
+        scratch: &mut MlpScratch<T>,
+    ) {
+        let (first, second) = (self.layer(0), self.layer(1));
+        let width = first.outputs;
+        assert!(rows * width <= scratch.first.len(), "scratch made for another network");
+        let MlpScratch { a, b, first: h, narrow, lanes } = scratch;
+        let h = &mut h[..width * rows];
+        T::gemm(
+            MatMut::from_column_major_slice_mut(h, width, rows),
+            false,
+            weight(params, &first).transpose(),
+            x.transpose(),
+        );
+        bias_activate_rows(h, width, &params[first.bias..first.bias + width], self.activation);
+        let h = &h[..];
+        let delta = MatRef::from_column_major_slice(&a[..rows * second.outputs], rows, second.outputs);
+        if let Some(g) = grad.as_deref_mut() {
+            let (gw, gb) = g[second.weight..second.bias + second.outputs].split_at_mut(width * second.outputs);
+            let hm = MatRef::from_column_major_slice(h, width, rows);
+            T::gemm(MatMut::from_column_major_slice_mut(gw, width, second.outputs), true, hm, delta);
+            if top {
+                add_column_sums(&a[..rows * second.outputs], rows, gb);
+            }
+        }
+        let below = &mut b[..width * rows];
+        let w = weight(params, &second);
+        T::gemm(MatMut::from_column_major_slice_mut(below, width, rows), false, w, delta.transpose());
+        let next = &mut a[..width * rows];
+        match grad.as_deref_mut() {
+            Some(g) => {
+                let sums = (&mut g[first.bias..first.bias + width], &mut lanes[..]);
+                scale_by_slope_and_sum_rows(next, (below, h), width, self.activation, sums);
+            }
+            None => scale_by_slope(next, below, h, self.activation),
+        }
+        let delta = MatRef::from_column_major_slice(&a[..width * rows], width, rows).transpose();
+        if let Some(g) = grad {
+            let gw = &mut g[first.weight..first.bias];
+            if self.narrow_first_gradient() {
+                add_transposed_product(gw, delta, x, narrow);
+            } else {
+                let gw = MatMut::from_column_major_slice_mut(gw, first.inputs, width);
+                T::gemm(gw, true, x.transpose(), delta);
+            }
+        }
+        if let Some(dx) = d_x {
+            let w = weight(params, &first).transpose();
+            T::gemm(MatMut::from_column_major_slice_mut(dx, rows, first.inputs), false, delta, w);
+            self.unmap_input_gradient(dx, rows);
+        }
+    }
+
+    /// The input gradient with respect to the raw inputs, from the one with
+    /// respect to the mapped inputs.
+    fn unmap_input_gradient<T: NetScalar>(&self, dx: &mut [T], rows: usize) {
+        if let Some(map) = &self.input {
+            for (col, s) in dx.chunks_exact_mut(rows).zip(&map.scale) {
+                let inv = T::from_f64(1.0 / s);
+                col.iter_mut().for_each(|v| *v *= inv);
             }
         }
     }
