@@ -298,12 +298,17 @@ impl Mlp {
 
     /// Reverse-pass scratch for batches of up to `capacity` rows.
     pub fn new_scratch<T: NetScalar>(&self, capacity: usize) -> MlpScratch<T> {
-        let len = capacity * self.max_width();
-        let first = if self.recomputes_first_layer() { capacity * self.sizes[1] } else { 0 };
-        let narrow = if self.narrow_first_gradient() { self.sizes[0] * self.sizes[1] } else { 0 };
+        let (len, width) = (capacity * self.max_width(), self.sizes[1]);
         let zeros = |len| vec![T::default(); len];
-        let lanes = if self.recomputes_first_layer() { crate::elementwise::LANES * self.sizes[1] } else { 0 };
-        MlpScratch { a: zeros(len), b: zeros(len), first: zeros(first), narrow: zeros(narrow), lanes: zeros(lanes) }
+        let when = |needed: bool, len: usize| zeros(if needed { len } else { 0 });
+        let lean = self.recomputes_first_layer();
+        MlpScratch {
+            a: zeros(len),
+            b: zeros(len),
+            first: when(lean, capacity * width),
+            narrow: when(self.narrow_first_gradient(), self.input_dim() * width),
+            lanes: when(lean, crate::elementwise::LANES * width),
+        }
     }
 
     /// Scratch for [`Mlp::forward_one`].
@@ -655,7 +660,6 @@ impl Mlp {
     }
 }
 
-/// The weight matrix of `layer` inside a flat parameter vector.
 /// `g += xᵀ d` (`g` is `x.ncols() x d.ncols()`, column-major), computed as
 /// `t = dᵀ x` into `t` and then added entry by entry.
 fn add_transposed_product<T: NetScalar>(g: &mut [T], d: MatRef<'_, T>, x: MatRef<'_, T>, t: &mut [T]) {
@@ -668,6 +672,7 @@ fn add_transposed_product<T: NetScalar>(g: &mut [T], d: MatRef<'_, T>, x: MatRef
     }
 }
 
+/// The weight matrix of `layer` inside a flat parameter vector.
 fn weight<'p, T: NetScalar>(params: &'p [T], layer: &Layer) -> MatRef<'p, T> {
     MatRef::from_column_major_slice(&params[layer.weight..layer.bias], layer.inputs, layer.outputs)
 }
