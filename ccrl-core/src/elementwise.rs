@@ -34,8 +34,8 @@ pub fn bias_activate_columns<T: NetScalar>(out: &mut [T], rows: usize, bias: &[T
 }
 
 /// [`bias_activate_columns`] on a layer laid out transposed, one sample's
-/// `width` values after another: `out[j + width p] = act(out[j + width p]
-/// + bias[j])`.
+/// `width` values after another:
+/// `out[j + width p] = act(out[j + width p] + bias[j])`.
 pub fn bias_activate_rows<T: NetScalar>(out: &mut [T], width: usize, bias: &[T], act: Activation) {
     wide(
         #[inline(always)]

@@ -329,6 +329,11 @@ impl Mlp {
 
     /// [`Mlp::forward`] in number type `T` with parameters `params` (this
     /// network's, converted by [`Mlp::params_as`]).
+    ///
+    /// # Panics
+    /// As [`Mlp::forward`], and on a lean tape ([`Mlp::new_lean_tape`]),
+    /// which has no room for the first hidden layer: write it with
+    /// [`Mlp::forward_streamed`].
     #[track_caller]
     pub fn forward_with<T: NetScalar>(&self, params: &[T], x: MatRef<'_, T>, tape: &mut MlpTape<T>) {
         assert_eq!(params.len(), self.num_params(), "parameter count");
