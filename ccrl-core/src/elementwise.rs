@@ -27,7 +27,7 @@ pub fn bias_activate_columns<T: NetScalar>(out: &mut [T], rows: usize, bias: &[T
         #[inline(always)]
         || {
             for (col, &b) in out.chunks_exact_mut(rows).zip(bias) {
-                bias_activate(col, b, act);
+                bias_activate(col, std::iter::repeat(b), act);
             }
         },
     )
@@ -39,22 +39,9 @@ pub fn bias_activate_columns<T: NetScalar>(out: &mut [T], rows: usize, bias: &[T
 pub fn bias_activate_rows<T: NetScalar>(out: &mut [T], width: usize, bias: &[T], act: Activation) {
     wide(
         #[inline(always)]
-        || match act {
-            Activation::Relu => {
-                let zero = T::default();
-                for sample in out.chunks_exact_mut(width) {
-                    for (v, &b) in sample.iter_mut().zip(bias) {
-                        let z = *v + b;
-                        *v = if z > zero { z } else { zero };
-                    }
-                }
-            }
-            Activation::Tanh => {
-                for sample in out.chunks_exact_mut(width) {
-                    for (v, &b) in sample.iter_mut().zip(bias) {
-                        *v = (*v + b).activate(Activation::Tanh);
-                    }
-                }
+        || {
+            for sample in out.chunks_exact_mut(width) {
+                bias_activate(sample, bias.iter().copied(), act);
             }
         },
     )
@@ -285,20 +272,20 @@ fn lanes_total<T: NetScalar>(acc: [T; LANES], rest: impl Iterator<Item = T>) -> 
     total
 }
 
-/// `col[i] = act(col[i] + b)`, with the activation chosen outside the loop
+/// `values[i] = act(values[i] + bias_i)`, with the activation chosen outside the loop
 /// so the loop vectorises.
 #[inline(always)]
-fn bias_activate<T: NetScalar>(col: &mut [T], b: T, act: Activation) {
+fn bias_activate<T: NetScalar>(values: &mut [T], bias: impl Iterator<Item = T>, act: Activation) {
     match act {
         Activation::Relu => {
             let zero = T::default();
-            for v in col {
+            for (v, b) in values.iter_mut().zip(bias) {
                 let z = *v + b;
                 *v = if z > zero { z } else { zero };
             }
         }
         Activation::Tanh => {
-            for v in col {
+            for (v, b) in values.iter_mut().zip(bias) {
                 *v = (*v + b).activate(Activation::Tanh);
             }
         }
