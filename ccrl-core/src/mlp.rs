@@ -478,28 +478,14 @@ impl Mlp {
         mut d_x: Option<&mut [T]>,
         scratch: &mut MlpScratch<T>,
     ) {
-        assert_eq!(params.len(), self.num_params(), "parameter count");
+        self.check_backward(params, x, tape, d_out, (grad.as_deref(), d_x.as_deref()));
         let rows = tape.rows;
-        assert_eq!(x.nrows(), rows, "input rows differ from the recorded batch");
-        assert_eq!(d_out.len(), rows * self.output_dim(), "output cotangent size");
-        if let Some(g) = grad.as_deref() {
-            assert_eq!(g.len(), self.num_params(), "gradient size");
-        }
-        if let Some(dx) = d_x.as_deref() {
-            assert_eq!(dx.len(), rows * self.input_dim(), "input cotangent size");
-        }
         let x = match &self.input {
             None => x,
             Some(_) => MatRef::from_column_major_slice(&tape.input[..rows * self.input_dim()], rows, self.input_dim()),
         };
+        self.seed_output_cotangent(d_out, rows, &mut scratch.a);
         let last = self.num_layers() - 1;
-        scratch.a[..d_out.len()].copy_from_slice(d_out);
-        if let Some(map) = &self.output {
-            for (col, s) in scratch.a[..d_out.len()].chunks_exact_mut(rows).zip(&map.scale) {
-                let scale = T::from_f64(*s);
-                col.iter_mut().for_each(|v| *v *= scale);
-            }
-        }
         // A lean tape's first two layers go through `backward_lean_tail`.
         let lowest = if tape.lean { 2 } else { 0 };
         for l in (lowest..=last).rev() {
@@ -511,22 +497,8 @@ impl Mlp {
                 MatRef::from_column_major_slice(&tape.hidden[l - 1][..rows * layer.inputs], rows, layer.inputs)
             };
             if let Some(g) = grad.as_deref_mut() {
-                let (gw, gb) = g[layer.weight..layer.bias + layer.outputs].split_at_mut(layer.inputs * layer.outputs);
-                if l == 0 && self.narrow_first_gradient() {
-                    add_transposed_product(gw, delta, input, &mut scratch.narrow);
-                } else {
-                    T::gemm(
-                        MatMut::from_column_major_slice_mut(gw, layer.inputs, layer.outputs),
-                        true,
-                        input.transpose(),
-                        delta,
-                    );
-                }
-                // A hidden layer's bias gradient was summed as its
-                // cotangent came through the activation, below.
-                if l == last {
-                    add_column_sums(&scratch.a[..rows * layer.outputs], rows, gb);
-                }
+                let delta = &scratch.a[..rows * layer.outputs];
+                self.add_layer_gradient((l, &layer), (input, delta), g, &mut scratch.narrow);
             }
             if l == 0 {
                 if let Some(dx) = d_x.as_deref_mut() {
@@ -536,26 +508,97 @@ impl Mlp {
                 }
                 return;
             }
-            let width = rows * layer.inputs;
-            T::gemm(
-                MatMut::from_column_major_slice_mut(&mut scratch.b[..width], rows, layer.inputs),
-                false,
-                delta,
-                weight(params, &layer).transpose(),
-            );
-            // The layer below's cotangent goes back into `a`: `delta` is spent.
-            let (below, next) = (&scratch.b[..width], &mut scratch.a[..width]);
-            let y = &tape.hidden[l - 1][..width];
-            match grad.as_deref_mut() {
-                Some(g) => {
-                    let under = self.layer(l - 1);
-                    let sums = &mut g[under.bias..under.bias + under.outputs];
-                    scale_by_slope_and_sum(next, below, y, rows, self.activation, sums);
-                }
-                None => scale_by_slope(next, below, y, self.activation),
-            }
+            self.cotangent_below(params, (l, rows), tape, grad.as_deref_mut(), scratch);
         }
         self.backward_lean_tail(params, x, (rows, last == 1), grad, d_x, scratch);
+    }
+
+    /// Panics, naming the size, when a reverse pass's arguments do not fit
+    /// this network and the recorded batch.
+    #[track_caller]
+    fn check_backward<T: NetScalar>(
+        &self,
+        params: &[T],
+        x: MatRef<'_, T>,
+        tape: &MlpTape<T>,
+        d_out: &[T],
+        (grad, d_x): (Option<&[T]>, Option<&[T]>),
+    ) {
+        assert_eq!(params.len(), self.num_params(), "parameter count");
+        let rows = tape.rows;
+        assert_eq!(x.nrows(), rows, "input rows differ from the recorded batch");
+        assert_eq!(d_out.len(), rows * self.output_dim(), "output cotangent size");
+        if let Some(g) = grad {
+            assert_eq!(g.len(), self.num_params(), "gradient size");
+        }
+        if let Some(dx) = d_x {
+            assert_eq!(dx.len(), rows * self.input_dim(), "input cotangent size");
+        }
+    }
+
+    /// The output cotangent into `a`, through the output map's scale.
+    fn seed_output_cotangent<T: NetScalar>(&self, d_out: &[T], rows: usize, a: &mut [T]) {
+        a[..d_out.len()].copy_from_slice(d_out);
+        if let Some(map) = &self.output {
+            for (col, s) in a[..d_out.len()].chunks_exact_mut(rows).zip(&map.scale) {
+                let scale = T::from_f64(*s);
+                col.iter_mut().for_each(|v| *v *= scale);
+            }
+        }
+    }
+
+    /// Adds layer `l`'s weight gradient `inputᵀ delta` to `g` (`delta`
+    /// column-major, as many rows as `input`), and the last layer's bias
+    /// gradient; a hidden layer's bias gradient was summed as its cotangent
+    /// came through the activation ([`Mlp::cotangent_below`]).
+    fn add_layer_gradient<T: NetScalar>(
+        &self,
+        (l, layer): (usize, &Layer),
+        (input, delta): (MatRef<'_, T>, &[T]),
+        g: &mut [T],
+        narrow: &mut [T],
+    ) {
+        let rows = input.nrows();
+        let d = MatRef::from_column_major_slice(delta, rows, layer.outputs);
+        let (gw, gb) = g[layer.weight..layer.bias + layer.outputs].split_at_mut(layer.inputs * layer.outputs);
+        if l == 0 && self.narrow_first_gradient() {
+            add_transposed_product(gw, d, input, narrow);
+        } else {
+            let gw = MatMut::from_column_major_slice_mut(gw, layer.inputs, layer.outputs);
+            T::gemm(gw, true, input.transpose(), d);
+        }
+        if l == self.num_layers() - 1 {
+            add_column_sums(delta, rows, gb);
+        }
+    }
+
+    /// Layer `l`'s cotangent in `scratch.a` taken down through its weights
+    /// and the activation below, back into `scratch.a`, with the bias
+    /// gradient below summed on the way when `grad` is given.
+    fn cotangent_below<T: NetScalar>(
+        &self,
+        params: &[T],
+        (l, rows): (usize, usize),
+        tape: &MlpTape<T>,
+        grad: Option<&mut [T]>,
+        scratch: &mut MlpScratch<T>,
+    ) {
+        let layer = self.layer(l);
+        let delta = MatRef::from_column_major_slice(&scratch.a[..rows * layer.outputs], rows, layer.outputs);
+        let width = rows * layer.inputs;
+        let below = MatMut::from_column_major_slice_mut(&mut scratch.b[..width], rows, layer.inputs);
+        T::gemm(below, false, delta, weight(params, &layer).transpose());
+        // The layer below's cotangent goes back into `a`: `delta` is spent.
+        let (below, next) = (&scratch.b[..width], &mut scratch.a[..width]);
+        let y = &tape.hidden[l - 1][..width];
+        match grad {
+            Some(g) => {
+                let under = self.layer(l - 1);
+                let sums = &mut g[under.bias..under.bias + under.outputs];
+                scale_by_slope_and_sum(next, below, y, rows, self.activation, sums);
+            }
+            None => scale_by_slope(next, below, y, self.activation),
+        }
     }
 
     /// Layers 1 and 0 of a lean tape's reverse pass, from layer 1's
