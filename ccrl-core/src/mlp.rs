@@ -490,20 +490,20 @@ impl Mlp {
         let lowest = if tape.lean { 2 } else { 0 };
         for l in (lowest..=last).rev() {
             let layer = self.layer(l);
-            let delta = MatRef::from_column_major_slice(&scratch.a[..rows * layer.outputs], rows, layer.outputs);
+            let delta = &scratch.a[..rows * layer.outputs];
             let input = if l == 0 {
                 x
             } else {
                 MatRef::from_column_major_slice(&tape.hidden[l - 1][..rows * layer.inputs], rows, layer.inputs)
             };
             if let Some(g) = grad.as_deref_mut() {
-                let delta = &scratch.a[..rows * layer.outputs];
                 self.add_layer_gradient((l, &layer), (input, delta), g, &mut scratch.narrow);
             }
             if l == 0 {
                 if let Some(dx) = d_x.as_deref_mut() {
-                    let w = weight(params, &layer).transpose();
-                    T::gemm(MatMut::from_column_major_slice_mut(dx, rows, layer.inputs), false, delta, w);
+                    let (delta, w) =
+                        (MatRef::from_column_major_slice(delta, rows, layer.outputs), weight(params, &layer));
+                    T::gemm(MatMut::from_column_major_slice_mut(dx, rows, layer.inputs), false, delta, w.transpose());
                     self.unmap_input_gradient(dx, rows);
                 }
                 return;
