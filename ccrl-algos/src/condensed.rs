@@ -11,6 +11,7 @@
 //! `λ_l = ĝ^x_l + A_lᵀ λ_{l+1}`: `O(H² n m + H n³)` in all.
 
 use crate::online::active_set::ActiveSetQp;
+use crate::online::dense_vector::axpy;
 use crate::tube::Tube;
 use ccrl_core::elementwise::wide;
 
@@ -42,6 +43,9 @@ pub struct StageModel<'a> {
 #[derive(Debug, Clone)]
 pub struct Condensed {
     dims: Dims,
+    /// `Γ_i` for `i = 0..=H`, each `n x H m` row-major with block `j`
+    /// (columns `j m..(j + 1) m`) holding `Γ_{i,j}` for `j < i`: the sums
+    /// over the blocks of one stage then run along contiguous rows.
     gamma: Vec<f64>,
     s: Vec<f64>,
     s_next: Vec<f64>,
@@ -49,10 +53,7 @@ pub struct Condensed {
     lambda: Vec<f64>,
     lambda_next: Vec<f64>,
     tmp: Vec<f64>,
-    /// `A_i` row-major, and `∇h_i`: the products below read plain slices
-    /// (indexing a faer matrix entry by entry cost more than the products).
-    a_rows: Vec<f64>,
-    grad: Vec<f64>,
+    /// A tightened row's coefficients, then a Hessian column (`H m`).
     row: Vec<f64>,
     /// The dense QP in the actions.
     pub qp: ActiveSetQp,
@@ -71,8 +72,6 @@ impl Condensed {
             lambda: vec![0.0; n],
             lambda_next: vec![0.0; n],
             tmp: vec![0.0; n * n + m],
-            a_rows: vec![0.0; n * n],
-            grad: vec![0.0; n],
             row: vec![0.0; h * m],
             qp: ActiveSetQp::new(h * m, h * m),
         }
@@ -100,31 +99,20 @@ impl Condensed {
     #[inline(always)]
     fn sensitivities(&mut self, t: &Tube) {
         let Dims { n, m, h } = self.dims;
-        let nm = n * m;
-        let Self { gamma, a_rows, .. } = self;
+        let (hm, size) = (h * m, n * h * m);
         for i in 0..h {
             let (a, b) = (t.fs(i), t.fa(i));
-            for r in 0..n {
+            let (done, next) = self.gamma.split_at_mut((i + 1) * size);
+            let from = &done[i * size..];
+            let width = i * m;
+            for (r, out) in next[..size].chunks_exact_mut(hm).enumerate() {
+                let (earlier, own) = out[..width + m].split_at_mut(width);
+                earlier.fill(0.0);
                 for l in 0..n {
-                    a_rows[r * n + l] = a[(r, l)];
+                    axpy(a[(r, l)], &from[l * hm..l * hm + width], earlier);
                 }
-            }
-            // The blocks of stage i + 1 come after those of stage i.
-            let (done, next) = gamma.split_at_mut((i + 1) * h * nm);
-            let src = &done[i * h * nm..(i * h + i) * nm];
-            for (from, to) in src.chunks_exact(nm).zip(next.chunks_exact_mut(nm)) {
-                for (a_r, out) in a_rows.chunks_exact(n).zip(to.chunks_exact_mut(m)) {
-                    // One sum per entry, kept in a register: accumulating
-                    // in `out` stalls on every store.
-                    for (c, o) in out.iter_mut().enumerate() {
-                        *o = a_r.iter().enumerate().map(|(l, &a_rl)| a_rl * from[l * m + c]).sum();
-                    }
-                }
-            }
-            let to = &mut next[i * nm..(i + 1) * nm];
-            for r in 0..n {
-                for c in 0..m {
-                    to[r * m + c] = b[(r, c)];
+                for (c, o) in own.iter_mut().enumerate() {
+                    *o = b[(r, c)];
                 }
             }
         }
@@ -172,7 +160,10 @@ impl Condensed {
         }
     }
 
-    /// The stage part of the Hessian, both triangles.
+    /// The stage part of the Hessian, both triangles. Column `l m + b`
+    /// above its diagonal block is
+    /// `Σ_r (S_{l+1} B_l)_{r b} Γ_{l+1}[r] + Σ_r (C^xu_l)_{r b} Γ_l[r]`,
+    /// and the diagonal block adds `C^uu_l`.
     #[inline(always)]
     fn hessian(&mut self, model: &StageModel<'_>) {
         let Dims { n, m, h } = self.dims;
@@ -180,21 +171,24 @@ impl Condensed {
         for l in 0..h {
             let cl = &model.curvature[l * k * k..(l + 1) * k * k];
             let sb = &self.sb[l * n * m..(l + 1) * n * m];
-            for j in 0..=l {
-                let g1 = gamma_at(&self.gamma, self.dims, l + 1, j);
+            let (g0, g1) = (gamma_at(&self.gamma, self.dims, l), gamma_at(&self.gamma, self.dims, l + 1));
+            let len = (l + 1) * m;
+            for b in 0..m {
+                let column = &mut self.row[..len];
+                column.fill(0.0);
+                for r in 0..n {
+                    axpy(sb[r * m + b], &g1[r * big..r * big + len], column);
+                }
+                for r in 0..n {
+                    axpy(cl[r * k + n + b], &g0[r * big..r * big + l * m], column);
+                }
                 for a in 0..m {
-                    for b in 0..m {
-                        let mut v: f64 = (0..n).map(|r| g1[r * m + a] * sb[r * m + b]).sum();
-                        if j < l {
-                            let g0 = gamma_at(&self.gamma, self.dims, l, j);
-                            v += (0..n).map(|r| g0[r * m + a] * cl[r * k + n + b]).sum::<f64>();
-                        } else {
-                            v += cl[(n + a) * k + n + b];
-                        }
-                        let (row, col) = (j * m + a, l * m + b);
-                        self.qp.hessian[row * big + col] = v;
-                        self.qp.hessian[col * big + row] = v;
-                    }
+                    column[l * m + a] += cl[(n + a) * k + n + b];
+                }
+                let col = l * m + b;
+                self.qp.hessian[col * big..col * big + len].copy_from_slice(column);
+                for (row, &v) in column.iter().enumerate() {
+                    self.qp.hessian[row * big + col] = v;
                 }
             }
         }
@@ -223,29 +217,25 @@ impl Condensed {
     /// The tightened rows `h̄_i + ∇h_i Γ_i (u - ū) + z σ_i <= t_i`.
     #[inline(always)]
     fn rows(&mut self, t: &Tube, z: f64) {
-        let Dims { n, m, h } = self.dims;
-        let nm = n * m;
+        let Dims { m, h, .. } = self.dims;
+        let big = h * m;
         self.qp.clear_rows();
         for i in 1..=h {
-            for (g, v) in self.grad.iter_mut().zip(t.hs(i - 1).iter()) {
-                *g = *v;
+            let gamma = gamma_at(&self.gamma, self.dims, i);
+            let width = i * m;
+            self.row.fill(0.0);
+            for (r, &g_r) in t.hs(i - 1).iter().enumerate() {
+                axpy(g_r, &gamma[r * big..r * big + width], &mut self.row[..width]);
             }
-            self.row[i * m..].fill(0.0);
-            let blocks = &self.gamma[i * h * nm..(i * h + i) * nm];
-            for (block, out) in blocks.chunks_exact(nm).zip(self.row.chunks_exact_mut(m)) {
-                for (c, o) in out.iter_mut().enumerate() {
-                    *o = self.grad.iter().enumerate().map(|(r, &g_r)| g_r * block[r * m + c]).sum();
-                }
-            }
-            self.qp.tightened(t.h(i - 1), z * t.sigma(i - 1), &self.row, &t.actions()[..h * m]);
+            self.qp.tightened(t.h(i - 1), z * t.sigma(i - 1), &self.row, &t.actions()[..big]);
         }
     }
 }
 
-/// `Γ_{i,j}` in `gamma`, `n x m` row-major.
+/// `Γ_i` in `gamma` (see [`Condensed`]'s field).
 #[inline(always)]
-fn gamma_at(gamma: &[f64], dims: Dims, i: usize, j: usize) -> &[f64] {
+fn gamma_at(gamma: &[f64], dims: Dims, i: usize) -> &[f64] {
     let Dims { n, m, h } = dims;
-    let at = (i * h + j) * n * m;
-    &gamma[at..at + n * m]
+    let size = n * h * m;
+    &gamma[i * size..(i + 1) * size]
 }

@@ -12,7 +12,10 @@
 //! negative; every step keeps the dual feasible, so the first primal
 //! feasible point is the optimum, exact up to rounding. It works on
 //! `J = L⁻ᵀ` (`G = L Lᵀ`) and the `QR` factor `R` of the active normals,
-//! updated by Givens rotations, so one step costs `O(n²)`.
+//! updated by Householder reflections and Givens rotations, so one step
+//! costs `O(n²)`. `J` is kept by columns: every update of it (adding a
+//! constraint reflects its trailing columns, dropping one rotates two
+//! neighbours) then runs over whole contiguous columns.
 //!
 //! # Requirements on the problem
 //! `G` symmetric positive definite (else [`DenseStatus::NotConvex`]).
@@ -22,6 +25,7 @@
 //! solving strictly convex quadratic programs. *Mathematical Programming*
 //! 27, 1-33.
 
+use super::dense_vector::{axpy, dot};
 use ccrl_core::elementwise::wide;
 
 /// How a dense solve ended.
@@ -105,7 +109,7 @@ impl DenseProblem<'_> {
 #[derive(Debug, Clone)]
 pub struct DenseQp {
     n: usize,
-    /// `J`, `n x n` row-major.
+    /// `J`, `n x n` column-major: column `k` is `j[k n..(k + 1) n]`.
     j: Vec<f64>,
     /// `R`, upper triangular, `n x n` row-major (the leading `q x q` used).
     r: Vec<f64>,
@@ -119,6 +123,8 @@ pub struct DenseQp {
     d: Vec<f64>,
     z: Vec<f64>,
     rv: Vec<f64>,
+    /// `J₂ v` of a reflection (`n`).
+    w: Vec<f64>,
     multipliers: Vec<f64>,
     iterations: u32,
     rounds: u32,
@@ -127,24 +133,6 @@ pub struct DenseQp {
     factored: Vec<f64>,
     factored_prox: f64,
     base_j: Vec<f64>,
-}
-
-/// `aᵀ b` over the shorter length. Eight partial sums let the compiler
-/// vectorise it (a plain `sum` keeps the sequential order and cannot be):
-/// the dot products are most of the method's work.
-#[inline(always)]
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    let len = a.len().min(b.len());
-    let (a, b) = (&a[..len], &b[..len]);
-    let (ca, cb) = (a.chunks_exact(8), b.chunks_exact(8));
-    let tail: f64 = ca.remainder().iter().zip(cb.remainder()).map(|(x, y)| x * y).sum();
-    let mut acc = [0.0f64; 8];
-    for (x, y) in ca.zip(cb) {
-        for k in 0..8 {
-            acc[k] += x[k] * y[k];
-        }
-    }
-    ((acc[0] + acc[4]) + (acc[1] + acc[5])) + ((acc[2] + acc[6]) + (acc[3] + acc[7])) + tail
 }
 
 /// Feasibility tolerance of a constraint, relative to its scale.
@@ -172,6 +160,7 @@ impl DenseQp {
             d: vec![0.0; n],
             z: vec![0.0; n],
             rv: vec![0.0; n],
+            w: vec![0.0; n],
             multipliers: Vec::new(),
             iterations: 0,
             rounds: 0,
@@ -310,12 +299,8 @@ impl DenseQp {
     #[inline(always)]
     fn equality_point(&mut self, problem: &DenseProblem<'_>) {
         let (n, q) = (self.n, self.active.len());
-        self.d.iter_mut().for_each(|v| *v = 0.0);
-        for r in 0..n {
-            let a = self.shifted[r];
-            for (d, &jv) in self.d.iter_mut().zip(&self.j[r * n..(r + 1) * n]) {
-                *d += a * jv;
-            }
+        for (d, col) in self.d.iter_mut().zip(self.j.chunks_exact(n)) {
+            *d = dot(col, &self.shifted);
         }
         for k in 0..q {
             let mut v = problem.rhs(self.active[k]);
@@ -324,9 +309,10 @@ impl DenseQp {
             }
             self.y[k] = v / self.r[k * n + k];
         }
-        for r in 0..n {
-            let row = &self.j[r * n..(r + 1) * n];
-            self.x[r] = dot(&row[..q], &self.y[..q]) - dot(&row[q..], &self.d[q..]);
+        self.x.iter_mut().for_each(|v| *v = 0.0);
+        for (k, col) in self.j.chunks_exact(n).enumerate() {
+            let coefficient = if k < q { self.y[k] } else { -self.d[k] };
+            axpy(coefficient, col, &mut self.x);
         }
         self.u.resize(q, 0.0);
         for k in (0..q).rev() {
@@ -424,8 +410,9 @@ impl DenseQp {
     fn directions(&mut self, problem: &DenseProblem<'_>, p: usize) {
         let (n, q) = (self.n, self.active.len());
         self.normal_in_j(problem, p);
-        for r in 0..n {
-            self.z[r] = dot(&self.j[r * n + q..(r + 1) * n], &self.d[q..]);
+        self.z.iter_mut().for_each(|v| *v = 0.0);
+        for (col, &dk) in self.j[q * n..].chunks_exact(n).zip(&self.d[q..]) {
+            axpy(dk, col, &mut self.z);
         }
         for k in (0..q).rev() {
             let mut v = self.d[k];
@@ -441,18 +428,15 @@ impl DenseQp {
     fn normal_in_j(&mut self, problem: &DenseProblem<'_>, p: usize) {
         let n = self.n;
         if let Some((j, sign)) = problem.bound(p) {
-            for (d, &jv) in self.d.iter_mut().zip(&self.j[j * n..(j + 1) * n]) {
-                *d = sign * jv;
+            for (d, col) in self.d.iter_mut().zip(self.j.chunks_exact(n)) {
+                *d = sign * col[j];
             }
         } else {
             let c = &problem.c[p * n..(p + 1) * n];
-            self.d.iter_mut().for_each(|v| *v = 0.0);
-            for (r, &cr) in c.iter().enumerate() {
-                if cr != 0.0 {
-                    for (d, &jv) in self.d.iter_mut().zip(&self.j[r * n..(r + 1) * n]) {
-                        *d += cr * jv;
-                    }
-                }
+            // Causal rows end in zeros: the dots stop at the last nonzero.
+            let len = c.iter().rposition(|&v| v != 0.0).map_or(0, |i| i + 1);
+            for (d, col) in self.d.iter_mut().zip(self.j.chunks_exact(n)) {
+                *d = dot(&col[..len], &c[..len]);
             }
         }
     }
@@ -470,12 +454,14 @@ impl DenseQp {
             tail[0] -= alpha;
             let beta = dot(tail, tail);
             if beta > 0.0 {
-                for r in 0..n {
-                    let row = &mut self.j[r * n + q..(r + 1) * n];
-                    let w = 2.0 * dot(row, tail) / beta;
-                    for (x, &v) in row.iter_mut().zip(tail.iter()) {
-                        *x -= w * v;
-                    }
+                // J₂ ← J₂ - (2 / β) (J₂ v) vᵀ, column by column.
+                let trailing = &mut self.j[q * n..];
+                self.w.iter_mut().for_each(|v| *v = 0.0);
+                for (col, &v) in trailing.chunks_exact(n).zip(tail.iter()) {
+                    axpy(v, col, &mut self.w);
+                }
+                for (col, &v) in trailing.chunks_exact_mut(n).zip(tail.iter()) {
+                    axpy(-2.0 * v / beta, &self.w, col);
                 }
             }
             tail[0] = alpha;
@@ -508,10 +494,9 @@ impl DenseQp {
                     self.r[(c + 1) * n + col] = -sn * x + cs * y;
                 }
                 self.r[(c + 1) * n + c] = 0.0;
-                for r in 0..n {
-                    let (x, y) = (self.j[r * n + c], self.j[r * n + c + 1]);
-                    self.j[r * n + c] = cs * x + sn * y;
-                    self.j[r * n + c + 1] = -sn * x + cs * y;
+                let (left, right) = self.j[c * n..(c + 2) * n].split_at_mut(n);
+                for (x, y) in left.iter_mut().zip(right.iter_mut()) {
+                    (*x, *y) = (cs * *x + sn * *y, -sn * *x + cs * *y);
                 }
             }
         }
@@ -566,17 +551,19 @@ impl DenseQp {
     }
 
     /// `J = L⁻ᵀ` from `L` in `r`: row `k` of `J` is column `k` of `L⁻¹`,
-    /// the solution of `L y = e_k` by forward substitution.
+    /// the solution of `L y = e_k` by forward substitution, found in `w`
+    /// and written into `J`'s columns.
     #[inline(always)]
     fn invert_factor(&mut self) {
         let n = self.n;
-        let (l, j) = (&self.r, &mut self.j);
+        let (l, j, y) = (&self.r, &mut self.j, &mut self.w);
         j.iter_mut().for_each(|v| *v = 0.0);
         for k in 0..n {
-            let y = &mut j[k * n..(k + 1) * n];
+            y.iter_mut().for_each(|v| *v = 0.0);
             for r in k..n {
                 let v = if r == k { 1.0 } else { 0.0 } - dot(&l[r * n + k..r * n + r], &y[k..r]);
                 y[r] = v / l[r * n + r];
+                j[r * n + k] = y[r];
             }
         }
     }

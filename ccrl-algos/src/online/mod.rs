@@ -20,7 +20,8 @@
 //! - [`dense_qp`] and [`active_set`]: the faster route, a dense
 //!   Goldfarb–Idnani solve of the QP in its decisions alone, exact when no
 //!   tightened row needs its slack, with Clarabel as the fallback
-//!   (`solver: (method: ActiveSet)`).
+//!   (`solver: (method: ActiveSet)`), and the two vector kernels
+//!   they and the condensing share.
 //!
 //! A controller on top of it writes one function that walks its QP with a
 //! [`RowWriter`], one that builds the tube data the walk reads, and its
@@ -31,6 +32,7 @@ pub mod active_set;
 pub mod batch;
 pub mod controller;
 pub mod dense_qp;
+pub(crate) mod dense_vector;
 pub mod layout;
 pub mod rows;
 pub mod soft_qp;
