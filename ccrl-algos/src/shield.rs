@@ -26,7 +26,7 @@
 //! need them are counted, as are steps the solver fails on (the backup's
 //! action is applied then).
 
-use crate::online::active_set::ActiveSetQp;
+use crate::online::active_set::{ActiveSetQp, HotStart};
 use crate::online::batch::{gather, RowBuffers};
 use crate::online::{Layout, OnlineController, OnlineCore, RowWriter, SoftQp, StepReport, Tightening};
 use crate::qp::{QpMethod, QpSettings, QpStatus};
@@ -159,7 +159,7 @@ struct StepBuffers {
     /// The projection in the action alone, with `solver.method: ActiveSet`.
     dense: Option<ActiveSetQp>,
     /// Its active set (each projection starts cold).
-    warm: Vec<usize>,
+    warm: HotStart,
     tube: Tube,
     /// `∇h(x̄_{i+1}) S_{i+1}`, the tightened rows' coefficients of the
     /// action, `H_s x m` row-major.
@@ -226,7 +226,7 @@ impl<S: System, P: Policy, B: Backup> Shield<S, P, B> {
         let step = StepBuffers {
             qp,
             dense,
-            warm: Vec::new(),
+            warm: HotStart::default(),
             tube,
             gains,
             sens: Mat::zeros(n, m),
@@ -277,6 +277,7 @@ impl<S: System, P: Policy, B: Backup> Shield<S, P, B> {
             report.softened = softened;
             return report;
         }
+        report.clarabel_fallback = step.dense.is_some();
         let StepBuffers { qp, tube, gains, .. } = step;
         qp.fill(|w| self.write(tube, gains, proposal, w));
         match qp.solve() {

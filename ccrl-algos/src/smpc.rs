@@ -31,6 +31,7 @@
 //! model and the dynamics.
 
 use crate::condensed::{Condensed, Dims, StageModel};
+use crate::online::active_set::HotStart;
 use crate::online::batch::RowBuffers;
 use crate::online::{Layout, OnlineController, OnlineCore, RowWriter, SoftQp, StepReport, Tightening};
 use crate::qp::{QpMethod, QpSettings, QpStatus};
@@ -165,7 +166,7 @@ struct StepBuffers {
     condensed: Option<Condensed>,
     plans: Vec<Vec<f64>>,
     /// The active set of each episode's last active-set solve.
-    warm: Vec<Vec<usize>>,
+    warm: Vec<HotStart>,
     fresh: Vec<bool>,
 }
 
@@ -246,7 +247,7 @@ impl<S: System> Smpc<S> {
     fn grow(&self, step: &mut StepBuffers, rows: usize) {
         let len = self.config.prediction_horizon * self.core.system().action_dim();
         step.plans.resize_with(rows, || vec![0.0; len]);
-        step.warm.resize_with(rows, Vec::new);
+        step.warm.resize_with(rows, HotStart::default);
         step.fresh.resize(rows, true);
     }
 
@@ -291,7 +292,7 @@ impl<S: System> Smpc<S> {
         &self,
         step: &mut StepBuffers,
         plan: &mut [f64],
-        hot: (&mut Vec<usize>, usize),
+        hot: (&mut HotStart, usize),
         report: &mut StepReport,
     ) -> bool {
         let StepBuffers { qp, tube, stages, condensed, .. } = step;
@@ -312,6 +313,7 @@ impl<S: System> Smpc<S> {
                 return true;
             }
         }
+        report.clarabel_fallback = condensed.is_some();
         qp.fill(|w| self.write(tube, stages, w));
         let status = qp.solve();
         report.iterations = qp.iterations();

@@ -304,30 +304,36 @@ fn smpc_with(method: QpMethod, h: usize) -> Smpc<CarFollowing> {
 }
 
 /// The active-set route gives Clarabel's actions (reference tolerances)
-/// within 1e-6 on random states whose tightened rows can all hold.
+/// within 1e-6 on random states, settling every step itself: states whose
+/// tightened rows can all hold, and states closing in on the front car
+/// where some rows must be relaxed.
 #[test]
 fn active_set_smpc_agrees_with_clarabel() {
     for h in [20, 80] {
         let (fast, reference) = (smpc_with(QpMethod::ActiveSet, h), smpc_with(QpMethod::Clarabel, h));
         let (mut sf, mut sr) = (fast.new_scratch(1), reference.new_scratch(1));
         let mut rng = stream(21, Purpose::Other, 0, 0);
-        let (mut a, mut b, mut compared, mut worst) = ([0.0], [0.0], 0, 0.0f64);
-        for _ in 0..60 {
+        let (mut a, mut b, mut compared, mut worst) = ([0.0], [0.0], [0, 0], 0.0f64);
+        for k in 0..80 {
             use rand::RngExt;
-            let s = [rng.random_range(2.0..9.0), rng.random_range(2.0..9.0), rng.random_range(4.0..15.0)];
+            let s = if k % 2 == 0 {
+                [rng.random_range(2.0..9.0), rng.random_range(2.0..9.0), rng.random_range(4.0..15.0)]
+            } else {
+                [rng.random_range(6.0..9.0), rng.random_range(2.0..5.0), rng.random_range(2.5..5.0)]
+            };
             fast.start(&mut sf, 1);
             reference.start(&mut sr, 1);
             let rf = fast.act(&s, &mut a, &mut sf, 0);
             let rr = reference.act(&s, &mut b, &mut sr, 0);
             assert!(!rf.failed && !rr.failed, "{s:?}: {rf:?} {rr:?}");
-            if !rr.softened {
-                compared += 1;
-                worst = worst.max((a[0] - b[0]).abs());
-                assert!((a[0] - b[0]).abs() < 1e-6, "H = {h}, state {s:?}: {} vs Clarabel {}", a[0], b[0]);
-            }
+            assert!(!rf.clarabel_fallback, "H = {h}, state {s:?}: the active-set route handed the step to Clarabel");
+            assert_eq!(rf.softened, rr.softened, "H = {h}, state {s:?}");
+            compared[usize::from(rr.softened)] += 1;
+            worst = worst.max((a[0] - b[0]).abs());
+            assert!((a[0] - b[0]).abs() < 1e-6, "H = {h}, state {s:?}: {} vs Clarabel {}", a[0], b[0]);
         }
-        eprintln!("H = {h}: {compared} feasible states, largest action difference {worst:.1e}");
-        assert!(compared >= 20, "only {compared} feasible states at H = {h}");
+        eprintln!("H = {h}: {compared:?} states (all rows held, some relaxed), largest action difference {worst:.1e}");
+        assert!(compared[0] >= 20 && compared[1] >= 10, "too few states of a kind at H = {h}: {compared:?}");
     }
 }
 
@@ -343,7 +349,7 @@ fn active_set_shield_agrees_with_clarabel() {
     let (fast, reference) = (make(QpMethod::ActiveSet), make(QpMethod::Clarabel));
     let (mut sf, mut sr) = (fast.new_scratch(1), reference.new_scratch(1));
     let mut rng = stream(22, Purpose::Other, 0, 0);
-    let (mut a, mut b, mut compared, mut worst) = ([0.0], [0.0], 0, 0.0f64);
+    let (mut a, mut b, mut compared, mut worst) = ([0.0], [0.0], [0u32, 0], 0.0f64);
     for _ in 0..1500 {
         use rand::RngExt;
         // Closing in on the front car with a high proposal: mostly corrected.
@@ -351,20 +357,21 @@ fn active_set_shield_agrees_with_clarabel() {
         let p = [rng.random_range(0.0..3.0)];
         let rf = fast.project(&s, &p, &mut a, &mut sf);
         let rr = reference.project(&s, &p, &mut b, &mut sr);
-        if !rr.softened && !rr.failed {
-            compared += u32::from(rr.corrected);
-            worst = worst.max((a[0] - b[0]).abs());
-            assert!((a[0] - b[0]).abs() < 1e-6, "state {s:?}, proposal {p:?}: {} vs Clarabel {}", a[0], b[0]);
-            assert_eq!(rf.corrected, rr.corrected);
-        }
+        assert!(!rr.failed && !rf.clarabel_fallback, "state {s:?}, proposal {p:?}: {rf:?} {rr:?}");
+        assert_eq!((rf.corrected, rf.softened), (rr.corrected, rr.softened), "state {s:?}, proposal {p:?}");
+        compared[usize::from(rr.softened)] += u32::from(rr.corrected);
+        worst = worst.max((a[0] - b[0]).abs());
+        assert!((a[0] - b[0]).abs() < 1e-6, "state {s:?}, proposal {p:?}: {} vs Clarabel {}", a[0], b[0]);
     }
-    eprintln!("{compared} corrected feasible projections compared, largest action difference {worst:.1e}");
-    assert!(compared >= 20, "only {compared} corrected feasible projections");
+    eprintln!(
+        "{compared:?} corrected projections (all rows held, some relaxed), largest action difference {worst:.1e}"
+    );
+    assert!(compared[0] >= 20 && compared[1] >= 20, "too few corrected projections of a kind: {compared:?}");
 }
 
 /// Along closed-loop trajectories (so the active-set route starts hot from
-/// the last step's active set) the actions agree with Clarabel's too, at
-/// every step where no constraint needs its slack.
+/// the last step's active set and relaxed rows) the actions agree with
+/// Clarabel's too, at every step, those that relax rows among them.
 #[test]
 fn hot_started_active_set_smpc_agrees_along_a_trajectory() {
     for h in [20, 80] {
@@ -373,20 +380,20 @@ fn hot_started_active_set_smpc_agrees_along_a_trajectory() {
         let (mut a, mut b, mut xi, mut next) = ([0.0], [0.0], [0.0], [0.0; 3]);
         let mut s = [5.0, 6.0, 6.0];
         let mut rng = stream(9, Purpose::Other, 0, 0);
-        let (mut compared, mut worst) = (0, 0.0f64);
-        for _ in 0..40 {
-            fast.act(&s, &mut a, &mut sf, 0);
+        let (mut compared, mut worst) = ([0, 0], 0.0f64);
+        for _ in 0..80 {
+            let rf = fast.act(&s, &mut a, &mut sf, 0);
             let report = reference.act(&s, &mut b, &mut sr, 0);
-            if !report.softened {
-                compared += 1;
-                worst = worst.max((a[0] - b[0]).abs());
-                assert!((a[0] - b[0]).abs() < 1e-6, "H = {h}, state {s:?}: {} vs Clarabel {}", a[0], b[0]);
-            }
+            assert!(!rf.clarabel_fallback, "H = {h}, state {s:?}: the active-set route handed the step to Clarabel");
+            assert_eq!(rf.softened, report.softened, "H = {h}, state {s:?}");
+            compared[usize::from(report.softened)] += 1;
+            worst = worst.max((a[0] - b[0]).abs());
+            assert!((a[0] - b[0]).abs() < 1e-6, "H = {h}, state {s:?}: {} vs Clarabel {}", a[0], b[0]);
             reference.system().sample_noise(&mut rng, &mut xi);
             reference.system().step(&s[..], &b[..], &xi[..], &mut next[..]);
             s = next;
         }
-        eprintln!("H = {h}: {compared} closed-loop steps compared, largest action difference {worst:.1e}");
-        assert!(compared >= 10, "only {compared} steps compared at H = {h}");
+        eprintln!("H = {h}: {compared:?} closed-loop steps (all rows held, some relaxed), largest action difference {worst:.1e}");
+        assert!(compared[1] >= 1, "no step relaxed a row at H = {h}: {compared:?}");
     }
 }

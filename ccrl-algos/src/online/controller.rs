@@ -27,6 +27,9 @@ pub struct StepReport {
     pub failed: bool,
     /// Solver iterations of the last QP (0 when none was solved).
     pub iterations: u32,
+    /// The active-set route (`solver: (method: ActiveSet)`) could not settle
+    /// the step, and Clarabel solved it.
+    pub clarabel_fallback: bool,
 }
 
 impl<S: System> OnlineCore<S> {

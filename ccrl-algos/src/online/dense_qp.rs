@@ -17,8 +17,12 @@
 //! constraint reflects its trailing columns, dropping one rotates two
 //! neighbours) then runs over whole contiguous columns.
 //!
+//! `G` may cover only the leading variables: the others (the slacks of
+//! soft rows, say) enter the objective linearly and need proximal rounds.
+//!
 //! # Requirements on the problem
-//! `G` symmetric positive definite (else [`DenseStatus::NotConvex`]).
+//! `G` symmetric positive definite (else [`DenseStatus::NotConvex`]), or
+//! positive semi-definite with proximal rounds.
 //!
 //! # Reference
 //! D. Goldfarb and A. Idnani (1983). A numerically stable dual method for
@@ -44,8 +48,11 @@ pub enum DenseStatus {
 /// The data of one dense QP; see the module documentation.
 #[derive(Debug, Clone, Copy)]
 pub struct DenseProblem<'a> {
-    /// `G`, `n x n` row-major (only the lower triangle is read).
+    /// `G`, `k x k` row-major for the first `k = quadratic` variables (only
+    /// the lower triangle is read); the curvature of the others is zero.
     pub g: &'a [f64],
+    /// How many leading variables `G` covers (`quadratic² = g.len()`).
+    pub quadratic: usize,
     /// The linear term `a`.
     pub a: &'a [f64],
     /// The general rows `c_i`, `rows x n` row-major.
@@ -105,9 +112,11 @@ impl DenseProblem<'_> {
     }
 }
 
-/// Workspace of the Goldfarb–Idnani method for `n` variables.
+/// Workspace of the Goldfarb–Idnani method; its buffers grow to the
+/// largest problem solved.
 #[derive(Debug, Clone)]
 pub struct DenseQp {
+    /// Variables of the current problem.
     n: usize,
     /// `J`, `n x n` column-major: column `k` is `j[k n..(k + 1) n]`.
     j: Vec<f64>,
@@ -128,8 +137,10 @@ pub struct DenseQp {
     multipliers: Vec<f64>,
     iterations: u32,
     rounds: u32,
-    /// The `G + prox I` whose `J` is in `base_j` (empty before the first
-    /// factorisation): on a linear plant `G` is the same at every step.
+    blocking: Option<usize>,
+    /// The `G + prox I` whose `L⁻ᵀ` (`k x k` by columns) is in `base_j`
+    /// (empty before the first factorisation): on a linear plant `G` is
+    /// the same at every step.
     factored: Vec<f64>,
     factored_prox: f64,
     base_j: Vec<f64>,
@@ -144,7 +155,7 @@ const PROX_TOLERANCE: f64 = 1e-12;
 const MAX_ROUNDS: usize = 500;
 
 impl DenseQp {
-    /// A workspace for problems of `n` variables.
+    /// A workspace sized for problems of `n` variables.
     pub fn new(n: usize) -> Self {
         Self {
             n,
@@ -164,6 +175,7 @@ impl DenseQp {
             multipliers: Vec::new(),
             iterations: 0,
             rounds: 0,
+            blocking: None,
             factored: Vec::new(),
             factored_prox: 0.0,
             base_j: vec![0.0; n * n],
@@ -191,6 +203,33 @@ impl DenseQp {
         self.rounds
     }
 
+    /// The constraint that could not be made active when the last solve
+    /// ended [`DenseStatus::Infeasible`].
+    pub fn blocking(&self) -> Option<usize> {
+        self.blocking
+    }
+
+    /// After [`DenseStatus::Infeasible`], the active constraints that, with
+    /// [`DenseQp::blocking`], admit no common point: the blocking normal is
+    /// a combination of theirs with negative weights (Farkas' certificate).
+    pub fn conflicting(&self) -> impl Iterator<Item = usize> + '_ {
+        let q = if self.blocking.is_some() { self.active.len() } else { 0 };
+        self.active[..q].iter().zip(&self.rv).filter(|&(_, &r)| r < 0.0).map(|(&i, _)| i)
+    }
+
+    /// Sizes the buffers for `n` variables (allocating only to grow).
+    fn fit(&mut self, n: usize) {
+        self.n = n;
+        for v in [&mut self.j, &mut self.r] {
+            v.resize(n * n, 0.0);
+        }
+        for v in [&mut self.x, &mut self.prev, &mut self.shifted, &mut self.y, &mut self.d, &mut self.z] {
+            v.resize(n, 0.0);
+        }
+        self.rv.resize(n, 0.0);
+        self.w.resize(n, 0.0);
+    }
+
     /// Solves `problem`. With `prox > 0`, `G` need only be positive
     /// semi-definite: proximal-point rounds solve the problem with
     /// `G + prox I` and `a - prox x_k` from `x_0 = start` until the point
@@ -199,8 +238,12 @@ impl DenseQp {
     /// solve's [`DenseQp::active`]): the method then starts from the
     /// minimiser on them, after dropping those whose multiplier is negative.
     pub fn solve(&mut self, problem: &DenseProblem<'_>, prox: f64, start: &[f64], warm: &[usize]) -> DenseStatus {
-        assert_eq!(problem.a.len(), self.n, "linear term must have n entries");
+        let (n, k) = (problem.a.len(), problem.quadratic);
+        assert!(k <= n && problem.g.len() == k * k, "G must be k x k for k <= n variables");
+        assert_eq!(start.len(), n, "the start must have n entries");
+        self.fit(n);
         self.iterations = 0;
+        self.blocking = None;
         // Compiled for the widest vectors the processor has: the same
         // operations in the same order, so the same results on any. The
         // steps are `#[inline(always)]` so that they are compiled in here.
@@ -220,7 +263,7 @@ impl DenseQp {
     fn proximal_rounds(&mut self, problem: &DenseProblem<'_>, prox: f64, start: &[f64], warm: &[usize]) -> DenseStatus {
         self.active.clear();
         self.u.clear();
-        if !self.factor(problem.g, prox) {
+        if !self.factor(problem.g, problem.quadratic, prox) {
             return DenseStatus::NotConvex;
         }
         self.force(problem, warm);
@@ -380,6 +423,7 @@ impl DenseQp {
             let t = t1.min(t2);
             if !t.is_finite() {
                 self.u.pop();
+                self.blocking = Some(p);
                 return DenseStatus::Infeasible;
             }
             if t2.is_finite() {
@@ -504,66 +548,73 @@ impl DenseQp {
         self.u.remove(k);
     }
 
-    /// `G + prox I = L Lᵀ`, then `J = L⁻ᵀ`; false if that is not positive
-    /// definite. The last `J` is reused when `G` and `prox` are unchanged.
+    /// `G + prox I = L Lᵀ`, then `J = L⁻ᵀ` (with `prox^{-1/2}` on the
+    /// diagonal past `G`'s `k` variables); false if that is not positive
+    /// definite. The last `L⁻ᵀ` is reused when `G` and `prox` are unchanged.
     #[inline(always)]
-    fn factor(&mut self, g: &[f64], prox: f64) -> bool {
-        self.r.iter_mut().for_each(|v| *v = 0.0);
-        if prox == self.factored_prox && self.factored.as_slice() == g {
-            self.j.copy_from_slice(&self.base_j);
-            return true;
-        }
-        self.factored.clear();
-        if !self.cholesky(g, prox) {
+    fn factor(&mut self, g: &[f64], k: usize, prox: f64) -> bool {
+        let n = self.n;
+        if k < n && !(prox > 0.0 && prox.is_finite()) {
             return false;
         }
-        self.invert_factor();
+        if prox != self.factored_prox || self.factored.as_slice() != g {
+            self.factored.clear();
+            if !self.cholesky(g, k, prox) {
+                return false;
+            }
+            self.invert_factor(k);
+            self.factored.extend_from_slice(g);
+            self.factored_prox = prox;
+        }
         self.r.iter_mut().for_each(|v| *v = 0.0);
-        self.base_j.copy_from_slice(&self.j);
-        self.factored.extend_from_slice(g);
-        self.factored_prox = prox;
+        self.j.iter_mut().for_each(|v| *v = 0.0);
+        for (col, base) in self.j.chunks_exact_mut(n).zip(self.base_j.chunks_exact(k.max(1))) {
+            col[..k].copy_from_slice(&base[..k]);
+        }
+        for c in k..n {
+            self.j[c * n + c] = 1.0 / prox.sqrt();
+        }
         true
     }
 
-    /// `G + prox I = L Lᵀ` into `r` (lower triangle, row-major), by rows
-    /// so that every inner product runs over contiguous entries.
+    /// `G + prox I = L Lᵀ` (`k x k`) into `r` (lower triangle, row-major),
+    /// by rows so that every inner product runs over contiguous entries.
     #[inline(always)]
-    fn cholesky(&mut self, g: &[f64], prox: f64) -> bool {
-        let n = self.n;
-        let l = &mut self.r;
-        for r in 0..n {
+    fn cholesky(&mut self, g: &[f64], k: usize, prox: f64) -> bool {
+        let l = &mut self.r[..k * k];
+        for r in 0..k {
             for c in 0..=r {
-                let (above, row) = l.split_at_mut(r * n);
-                let row = &mut row[..n];
-                let lc = if c < r { &above[c * n..c * n + c] } else { &row[..c] };
-                let v = g[r * n + c] + if r == c { prox } else { 0.0 } - dot(&row[..c], lc);
+                let (above, row) = l.split_at_mut(r * k);
+                let row = &mut row[..k];
+                let lc = if c < r { &above[c * k..c * k + c] } else { &row[..c] };
+                let v = g[r * k + c] + if r == c { prox } else { 0.0 } - dot(&row[..c], lc);
                 if r == c {
                     if !(v > 0.0 && v.is_finite()) {
                         return false;
                     }
                     row[c] = v.sqrt();
                 } else {
-                    row[c] = v / above[c * n + c];
+                    row[c] = v / above[c * k + c];
                 }
             }
         }
         true
     }
 
-    /// `J = L⁻ᵀ` from `L` in `r`: row `k` of `J` is column `k` of `L⁻¹`,
-    /// the solution of `L y = e_k` by forward substitution, found in `w`
-    /// and written into `J`'s columns.
+    /// `L⁻ᵀ` (`k x k`, by columns) into `base_j` from `L` in `r`: its row
+    /// `c` is column `c` of `L⁻¹`, the solution of `L y = e_c` by forward
+    /// substitution, found in `w`.
     #[inline(always)]
-    fn invert_factor(&mut self) {
-        let n = self.n;
-        let (l, j, y) = (&self.r, &mut self.j, &mut self.w);
-        j.iter_mut().for_each(|v| *v = 0.0);
-        for k in 0..n {
+    fn invert_factor(&mut self, k: usize) {
+        self.base_j.clear();
+        self.base_j.resize(k * k, 0.0);
+        let (l, j, y) = (&self.r, &mut self.base_j, &mut self.w[..k]);
+        for c in 0..k {
             y.iter_mut().for_each(|v| *v = 0.0);
-            for r in k..n {
-                let v = if r == k { 1.0 } else { 0.0 } - dot(&l[r * n + k..r * n + r], &y[k..r]);
-                y[r] = v / l[r * n + r];
-                j[r * n + k] = y[r];
+            for r in c..k {
+                let v = if r == c { 1.0 } else { 0.0 } - dot(&l[r * k + c..r * k + r], &y[c..r]);
+                y[r] = v / l[r * k + r];
+                j[r * k + c] = y[r];
             }
         }
     }
@@ -577,8 +628,15 @@ mod tests {
     #[test]
     fn solves_the_textbook_example() {
         let mut qp = DenseQp::new(2);
-        let problem =
-            DenseProblem { g: &[1.0, 0.0, 0.0, 1.0], a: &[1.0, 0.0], c: &[1.0, 2.0], b: &[1.0], low: &[], high: &[] };
+        let problem = DenseProblem {
+            g: &[1.0, 0.0, 0.0, 1.0],
+            quadratic: 2,
+            a: &[1.0, 0.0],
+            c: &[1.0, 2.0],
+            b: &[1.0],
+            low: &[],
+            high: &[],
+        };
         assert_eq!(qp.solve(&problem, 0.0, &[0.0; 2], &[]), DenseStatus::Solved);
         let x = qp.solution();
         assert!((x[0] + 0.6).abs() < 1e-12 && (x[1] - 0.8).abs() < 1e-12, "{x:?}");
@@ -591,12 +649,20 @@ mod tests {
     fn proximal_rounds_solve_semidefinite_problems() {
         let mut qp = DenseQp::new(2);
         let g = [1.0, -1.0, -1.0, 1.0];
-        let p = DenseProblem { g: &g, a: &[-1.0, 0.0], c: &[], b: &[], low: &[-1.0; 2], high: &[1.0; 2] };
+        let p = DenseProblem { g: &g, quadratic: 2, a: &[-1.0, 0.0], c: &[], b: &[], low: &[-1.0; 2], high: &[1.0; 2] };
         assert_eq!(qp.solve(&p, 0.0, &[0.0; 2], &[]), DenseStatus::NotConvex);
         assert_eq!(qp.solve(&p, 1e-3, &[0.0; 2], &[]), DenseStatus::Solved);
         let x = qp.solution();
         assert!((x[0] - 1.0).abs() < 1e-9 && (x[1] - 1.0).abs() < 1e-9, "{x:?}");
-        let p = DenseProblem { g: &[0.0; 4], a: &[1.0, 1.0], c: &[], b: &[], low: &[-1.0; 2], high: &[1.0; 2] };
+        let p = DenseProblem {
+            g: &[0.0; 4],
+            quadratic: 2,
+            a: &[1.0, 1.0],
+            c: &[],
+            b: &[],
+            low: &[-1.0; 2],
+            high: &[1.0; 2],
+        };
         assert_eq!(qp.solve(&p, 1e-3, &[0.5, 0.0], &[2, 1]), DenseStatus::Solved);
         assert!(qp.solution().iter().all(|&v| (v + 1.0).abs() < 1e-12), "{:?}", qp.solution());
     }
@@ -605,14 +671,14 @@ mod tests {
     fn bounds_and_infeasibility() {
         let mut qp = DenseQp::new(1);
         // min ½ x² - 3x, x <= 1: x = 1, multiplier 2.
-        let p = DenseProblem { g: &[1.0], a: &[-3.0], c: &[], b: &[], low: &[-1.0], high: &[1.0] };
+        let p = DenseProblem { g: &[1.0], quadratic: 1, a: &[-3.0], c: &[], b: &[], low: &[-1.0], high: &[1.0] };
         assert_eq!(qp.solve(&p, 0.0, &[0.0], &[]), DenseStatus::Solved);
         assert!((qp.solution()[0] - 1.0).abs() < 1e-14);
         assert!((qp.multipliers()[1] - 2.0).abs() < 1e-12);
         // x >= 2 and x <= 1.
-        let p = DenseProblem { g: &[1.0], a: &[0.0], c: &[1.0], b: &[2.0], low: &[-1.0], high: &[1.0] };
+        let p = DenseProblem { g: &[1.0], quadratic: 1, a: &[0.0], c: &[1.0], b: &[2.0], low: &[-1.0], high: &[1.0] };
         assert_eq!(qp.solve(&p, 0.0, &[0.0], &[]), DenseStatus::Infeasible);
-        let p = DenseProblem { g: &[-1.0], a: &[0.0], c: &[], b: &[], low: &[], high: &[] };
+        let p = DenseProblem { g: &[-1.0], quadratic: 1, a: &[0.0], c: &[], b: &[], low: &[], high: &[] };
         assert_eq!(qp.solve(&p, 0.0, &[0.0], &[]), DenseStatus::NotConvex);
     }
 }
