@@ -419,6 +419,9 @@ impl<S: System, P: Policy, B: Backup> Policy for Shield<S, P, B> {
         // A fresh solver per batch: its equilibration then depends only on
         // the batch, not on the thread that ran an earlier one.
         scratch.step.qp.reset();
+        if let Some(dense) = &mut scratch.step.dense {
+            dense.forget_factors();
+        }
         self.policy.start_episodes(&mut scratch.policy, rows);
     }
 

@@ -238,6 +238,9 @@ impl<S: System> Smpc<S> {
     pub fn start(&self, scratch: &mut SmpcScratch, rows: usize) {
         let step = &mut scratch.step;
         step.qp.reset();
+        if let Some(dense) = &mut step.condensed {
+            dense.qp.forget_factors();
+        }
         if step.plans.len() < rows {
             self.grow(step, rows);
         }

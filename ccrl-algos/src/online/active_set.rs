@@ -100,6 +100,12 @@ impl ActiveSetQp {
         }
     }
 
+    /// Forgets the dense solver's factors ([`DenseQp::forget`]): the next
+    /// solve's result then depends on its own problem alone.
+    pub fn forget_factors(&mut self) {
+        self.solver.forget();
+    }
+
     /// Forgets the tightened rows of the last step.
     pub fn clear_rows(&mut self) {
         self.rows.clear();

@@ -138,6 +138,15 @@ pub struct DenseQp {
     iterations: u32,
     rounds: u32,
     blocking: Option<usize>,
+    /// The general rows and bound count of the last solve, if it ended
+    /// solved: its `J`, `R` and active set then stay valid for a problem
+    /// with the same `G`, `prox` and constraints (a linear plant's SMPC
+    /// keeps them from step to step), whatever the right-hand sides.
+    kept: Option<(Vec<f64>, usize)>,
+    /// Solves in a row that started from the last one's factors.
+    reuses: u32,
+    /// The constraints the hot start names (a scratch of `retarget`).
+    wanted: Vec<bool>,
     /// The `G + prox I` whose `L⁻ᵀ` (`k x k` by columns) is in `base_j`
     /// (empty before the first factorisation): on a linear plant `G` is
     /// the same at every step.
@@ -153,6 +162,9 @@ const TOLERANCE: f64 = 1e-11;
 const PROX_TOLERANCE: f64 = 1e-12;
 /// Most proximal-point rounds of one solve.
 const MAX_ROUNDS: usize = 500;
+/// Most solves in a row that update the last one's factors instead of
+/// factoring afresh (which bounds the rounding the updates accumulate).
+const MAX_REUSES: u32 = 100;
 
 impl DenseQp {
     /// A workspace sized for problems of `n` variables.
@@ -176,6 +188,9 @@ impl DenseQp {
             iterations: 0,
             rounds: 0,
             blocking: None,
+            kept: None,
+            reuses: 0,
+            wanted: Vec::new(),
             factored: Vec::new(),
             factored_prox: 0.0,
             base_j: vec![0.0; n * n],
@@ -237,10 +252,16 @@ impl DenseQp {
     /// `warm` names constraints to start active (a guess, such as the last
     /// solve's [`DenseQp::active`]): the method then starts from the
     /// minimiser on them, after dropping those whose multiplier is negative.
+    ///
+    /// When the last solve ended solved on the same `G`, `prox` and
+    /// constraint normals, and `warm` differs from its active set in a few
+    /// constraints, the method updates that solve's factors instead of
+    /// building them from `warm` (the same optimum, other rounding).
     pub fn solve(&mut self, problem: &DenseProblem<'_>, prox: f64, start: &[f64], warm: &[usize]) -> DenseStatus {
         let (n, k) = (problem.a.len(), problem.quadratic);
         assert!(k <= n && problem.g.len() == k * k, "G must be k x k for k <= n variables");
         assert_eq!(start.len(), n, "the start must have n entries");
+        let reusable = self.n == n && self.factors_fit(problem, prox);
         self.fit(n);
         self.iterations = 0;
         self.blocking = None;
@@ -249,8 +270,9 @@ impl DenseQp {
         // steps are `#[inline(always)]` so that they are compiled in here.
         let status = wide(
             #[inline(always)]
-            || self.proximal_rounds(problem, prox, start, warm),
+            || self.proximal_rounds(problem, prox, start, warm, reusable),
         );
+        self.keep_factors(problem, status == DenseStatus::Solved);
         self.multipliers.clear();
         self.multipliers.resize(problem.constraints(), 0.0);
         for (&i, &u) in self.active.iter().zip(&self.u) {
@@ -259,14 +281,49 @@ impl DenseQp {
         status
     }
 
-    #[inline(always)]
-    fn proximal_rounds(&mut self, problem: &DenseProblem<'_>, prox: f64, start: &[f64], warm: &[usize]) -> DenseStatus {
-        self.active.clear();
-        self.u.clear();
-        if !self.factor(problem.g, problem.quadratic, prox) {
-            return DenseStatus::NotConvex;
+    /// Forgets the last solve's factors: the next solve builds its own, so
+    /// its result depends on its problem alone.
+    pub fn forget(&mut self) {
+        self.kept = None;
+    }
+
+    /// Whether the last solve's `J`, `R` and active set hold for `problem`.
+    fn factors_fit(&self, problem: &DenseProblem<'_>, prox: f64) -> bool {
+        let same_g = prox == self.factored_prox && self.factored.as_slice() == problem.g;
+        let same_rows = self.kept.as_ref().is_some_and(|(c, b)| c.as_slice() == problem.c && *b == problem.low.len());
+        same_g && same_rows && self.reuses < MAX_REUSES
+    }
+
+    /// Keeps the constraints of a solved problem for the next solve.
+    fn keep_factors(&mut self, problem: &DenseProblem<'_>, solved: bool) {
+        let mut kept = self.kept.take().map(|(c, _)| c).unwrap_or_default();
+        if solved {
+            kept.clear();
+            kept.extend_from_slice(problem.c);
+            self.kept = Some((kept, problem.low.len()));
         }
-        self.force(problem, warm);
+    }
+
+    #[inline(always)]
+    fn proximal_rounds(
+        &mut self,
+        problem: &DenseProblem<'_>,
+        prox: f64,
+        start: &[f64],
+        warm: &[usize],
+        reusable: bool,
+    ) -> DenseStatus {
+        if reusable && self.retarget(problem, warm) {
+            self.reuses += 1;
+        } else {
+            self.reuses = 0;
+            self.active.clear();
+            self.u.clear();
+            if !self.factor(problem.g, problem.quadratic, prox) {
+                return DenseStatus::NotConvex;
+            }
+            self.force(problem, warm);
+        }
         self.prev.copy_from_slice(start);
         let limit = 10 * (self.n + problem.constraints()) as u32 + 50;
         for round in 0..MAX_ROUNDS {
@@ -301,6 +358,49 @@ impl DenseQp {
     fn force(&mut self, problem: &DenseProblem<'_>, warm: &[usize]) {
         self.is_active.clear();
         self.is_active.resize(problem.constraints(), false);
+        self.push_guesses(problem, warm);
+    }
+
+    /// Turns the last solve's active set into `warm` by dropping and adding
+    /// the constraints they do not share; false (nothing changed) when
+    /// they differ in more than a quarter of the set, where building the
+    /// factors afresh costs about as much.
+    #[inline(always)]
+    fn retarget(&mut self, problem: &DenseProblem<'_>, warm: &[usize]) -> bool {
+        let constraints = problem.constraints();
+        self.wanted.clear();
+        self.wanted.resize(constraints, false);
+        let mut wanted = 0;
+        for &i in warm {
+            if i < constraints && !self.wanted[i] {
+                self.wanted[i] = true;
+                wanted += 1;
+            }
+        }
+        let q = self.active.len();
+        let shared = self.active.iter().filter(|&&i| self.wanted[i]).count();
+        if 4 * ((q - shared) + (wanted - shared)) > q {
+            return false;
+        }
+        self.u.clear();
+        self.u.resize(q, 0.0);
+        for k in (0..q).rev() {
+            if !self.wanted[self.active[k]] {
+                self.remove(k);
+            }
+        }
+        self.is_active.clear();
+        self.is_active.resize(constraints, false);
+        for &i in &self.active {
+            self.is_active[i] = true;
+        }
+        self.push_guesses(problem, warm);
+        true
+    }
+
+    /// Pushes the constraints of `warm` not yet active, as [`Self::force`].
+    #[inline(always)]
+    fn push_guesses(&mut self, problem: &DenseProblem<'_>, warm: &[usize]) {
         for &i in warm {
             if i >= problem.constraints() || self.is_active[i] || self.active.len() == self.n {
                 continue;
@@ -680,5 +780,39 @@ mod tests {
         assert_eq!(qp.solve(&p, 0.0, &[0.0], &[]), DenseStatus::Infeasible);
         let p = DenseProblem { g: &[-1.0], quadratic: 1, a: &[0.0], c: &[], b: &[], low: &[], high: &[] };
         assert_eq!(qp.solve(&p, 0.0, &[0.0], &[]), DenseStatus::NotConvex);
+    }
+
+    /// Problems that share `G` and the normals but not the right-hand
+    /// sides, solved in a row: the factors are updated from solve to solve
+    /// (checked), and each optimum is a fresh workspace's.
+    #[test]
+    fn updated_factors_reach_the_fresh_optimum() {
+        let n = 10;
+        let wave = |k: usize| ((k as f64) * 0.7).sin();
+        let mut g = vec![0.0; n * n];
+        for r in 0..n {
+            for c in 0..n {
+                g[r * n + c] = (0..n).map(|k| wave(r * n + k) * wave(c * n + k)).sum::<f64>() * 0.1;
+            }
+            g[r * n + r] += 1.0;
+        }
+        // Causal rows pulled against by the linear term: many active.
+        let c: Vec<f64> = (0..n * n).map(|k| if k % n <= k / n { 1.0 + 0.5 * wave(3 * k) } else { 0.0 }).collect();
+        let a: Vec<f64> = (0..n).map(|k| 2.0 + wave(k)).collect();
+        let (low, high) = (vec![-2.0; n], vec![2.0; n]);
+        let (mut kept, mut warm) = (DenseQp::new(n), Vec::new());
+        for step in 0..6 {
+            let b: Vec<f64> = (0..n).map(|i| -1.0 + 0.05 * step as f64 * wave(i + 7)).collect();
+            let problem = DenseProblem { g: &g, quadratic: n, a: &a, c: &c, b: &b, low: &low, high: &high };
+            assert_eq!(kept.solve(&problem, 0.0, &vec![0.0; n], &warm), DenseStatus::Solved);
+            let mut fresh = DenseQp::new(n);
+            assert_eq!(fresh.solve(&problem, 0.0, &vec![0.0; n], &warm), DenseStatus::Solved);
+            for (x, y) in kept.solution().iter().zip(fresh.solution()) {
+                assert!((x - y).abs() < 1e-10, "step {step}: {:?} against {:?}", kept.solution(), fresh.solution());
+            }
+            assert!(kept.active().len() >= 3, "too few active constraints to test: {:?}", kept.active());
+            assert_eq!(kept.reuses, step, "the factors were not carried over at step {step}");
+            warm = kept.active().to_vec();
+        }
     }
 }
