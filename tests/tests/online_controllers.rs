@@ -272,14 +272,19 @@ fn online_controllers_are_deterministic_across_thread_counts() {
     let mut config = SmpcConfig::new(0.1, 25, 0.98);
     config.prediction_horizon = 10;
     let drag = ccrl_systems::CarFollowingDrag::new(Default::default()).unwrap();
-    let smpc = Smpc::new(drag, config).unwrap();
+    let smpc = Smpc::new(drag, config.clone()).unwrap();
+    // The active-set route too, which on a linear plant carries its factors
+    // from step to step.
+    config.solver = QpSettings { method: QpMethod::ActiveSet, ..QpSettings::default() };
+    let dense = Smpc::new(CarFollowing::paper(), config).unwrap();
     let sh = shield(3.0);
     let on = |threads: usize| {
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
         pool.install(|| {
             let a = simulate(smpc.system(), &smpc, &initial, &settings, Purpose::EvalSafety).unwrap();
             let b = simulate(sh.system(), &sh, &initial, &settings, Purpose::EvalSafety).unwrap();
-            (a, b)
+            let c = simulate(dense.system(), &dense, &initial, &settings, Purpose::EvalSafety).unwrap();
+            (a, b, c)
         })
     };
     let (one, two) = (on(1), on(2));
