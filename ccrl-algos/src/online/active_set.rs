@@ -175,49 +175,72 @@ impl ActiveSetQp {
     /// Every round starts from the hot start `guess` (ids, stages moved,
     /// stage size): the active set of a failed round is a worse guess.
     fn settle(&mut self, penalty: f64, prox: f64, start: &[f64], guess: (&[usize], usize, usize)) -> Option<bool> {
-        let kept = self.rhs.len();
         self.iterations = 0;
         // Every round but the last adds a row to `S`.
-        for _ in 0..=kept {
+        for _ in 0..=self.rhs.len() {
             self.hot_start(guess.0, guess.1, guess.2);
             let status = self.solve_with_slacks(penalty, prox, start);
             self.iterations += self.solver.iterations();
-            self.ids.clear();
-            for k in 0..self.solver.active().len() {
-                if let Some(id) = self.public_id(self.solver.active()[k]) {
-                    self.ids.push(id);
-                }
-            }
             let before = self.soft.len();
             match status {
                 DenseStatus::Solved => {
-                    let mu = &self.solver.multipliers()[..kept];
-                    for (i, &mu) in mu.iter().enumerate() {
-                        if mu >= penalty && !self.soft[..before].contains(&i) {
-                            self.soft.push(i);
-                        }
-                    }
+                    self.soften_dear_rows(penalty);
                     if self.soft.len() == before {
+                        self.record_active();
                         return Some(self.fixed_violation || self.slacks().iter().any(|&t| t > SOFT_TOLERANCE));
                     }
                 }
                 DenseStatus::Infeasible => {
-                    let blocking = self.solver.blocking().filter(|&p| p < kept);
-                    for i in self.solver.conflicting().chain(blocking) {
-                        if i < kept && !self.soft[..before].contains(&i) && !self.soft[before..].contains(&i) {
-                            self.soft.push(i);
-                        }
-                    }
+                    self.soften_conflict();
                     if self.soft.len() == before {
                         return None;
                     }
                 }
                 DenseStatus::NotConvex | DenseStatus::Stalled => return None,
             }
-            debug_assert!(self.soft.len() > before);
             self.soft.sort_unstable();
         }
         None
+    }
+
+    /// Adds kept row `i` to `S` unless it is there.
+    fn soften(&mut self, i: usize) {
+        if i < self.rhs.len() && !self.soft.contains(&i) {
+            self.soft.push(i);
+        }
+    }
+
+    /// Adds to `S` the hard rows whose multiplier reached the penalty.
+    fn soften_dear_rows(&mut self, penalty: f64) {
+        for i in 0..self.rhs.len() {
+            if self.solver.multipliers()[i] >= penalty {
+                self.soften(i);
+            }
+        }
+    }
+
+    /// Adds to `S` the rows of the blocked step's infeasible set: the
+    /// blocking row and the active rows of Farkas' certificate.
+    fn soften_conflict(&mut self) {
+        let blocking = self.solver.blocking();
+        for k in 0..self.solver.active().len() {
+            if self.solver.conflicting(k) {
+                self.soften(self.solver.active()[k]);
+            }
+        }
+        if let Some(p) = blocking {
+            self.soften(p);
+        }
+    }
+
+    /// This solve's active set by id, into `ids`.
+    fn record_active(&mut self) {
+        self.ids.clear();
+        for k in 0..self.solver.active().len() {
+            if let Some(id) = self.public_id(self.solver.active()[k]) {
+                self.ids.push(id);
+            }
+        }
     }
 
     /// Adds to `S` the rows no action in the box can satisfy, on their own:

@@ -224,12 +224,12 @@ impl DenseQp {
         self.blocking
     }
 
-    /// After [`DenseStatus::Infeasible`], the active constraints that, with
+    /// After [`DenseStatus::Infeasible`], whether the `k`-th active
+    /// constraint ([`DenseQp::active`]) is one of those that, with
     /// [`DenseQp::blocking`], admit no common point: the blocking normal is
     /// a combination of theirs with negative weights (Farkas' certificate).
-    pub fn conflicting(&self) -> impl Iterator<Item = usize> + '_ {
-        let q = if self.blocking.is_some() { self.active.len() } else { 0 };
-        self.active[..q].iter().zip(&self.rv).filter(|&(_, &r)| r < 0.0).map(|(&i, _)| i)
+    pub fn conflicting(&self, k: usize) -> bool {
+        self.blocking.is_some() && self.rv.get(k).is_some_and(|&r| r < 0.0)
     }
 
     /// Sizes the buffers for `n` variables (allocating only to grow).
