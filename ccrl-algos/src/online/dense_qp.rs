@@ -142,7 +142,7 @@ pub struct DenseQp {
     /// solved: its `J`, `R` and active set then stay valid for a problem
     /// with the same `G`, `prox` and constraints (a linear plant's SMPC
     /// keeps them from step to step), whatever the right-hand sides.
-    kept: Option<(Vec<f64>, usize)>,
+    last_rows: Option<(Vec<f64>, usize)>,
     /// Solves in a row that started from the last one's factors.
     reuses: u32,
     /// The constraints the hot start names (a scratch of `retarget`).
@@ -188,7 +188,7 @@ impl DenseQp {
             iterations: 0,
             rounds: 0,
             blocking: None,
-            kept: None,
+            last_rows: None,
             reuses: 0,
             wanted: Vec::new(),
             factored: Vec::new(),
@@ -284,23 +284,24 @@ impl DenseQp {
     /// Forgets the last solve's factors: the next solve builds its own, so
     /// its result depends on its problem alone.
     pub fn forget(&mut self) {
-        self.kept = None;
+        self.last_rows = None;
     }
 
     /// Whether the last solve's `J`, `R` and active set hold for `problem`.
     fn factors_fit(&self, problem: &DenseProblem<'_>, prox: f64) -> bool {
         let same_g = prox == self.factored_prox && self.factored.as_slice() == problem.g;
-        let same_rows = self.kept.as_ref().is_some_and(|(c, b)| c.as_slice() == problem.c && *b == problem.low.len());
+        let same_rows =
+            self.last_rows.as_ref().is_some_and(|(c, b)| c.as_slice() == problem.c && *b == problem.low.len());
         same_g && same_rows && self.reuses < MAX_REUSES
     }
 
     /// Keeps the constraints of a solved problem for the next solve.
     fn keep_factors(&mut self, problem: &DenseProblem<'_>, solved: bool) {
-        let mut kept = self.kept.take().map(|(c, _)| c).unwrap_or_default();
+        let mut last_rows = self.last_rows.take().map(|(c, _)| c).unwrap_or_default();
         if solved {
-            kept.clear();
-            kept.extend_from_slice(problem.c);
-            self.kept = Some((kept, problem.low.len()));
+            last_rows.clear();
+            last_rows.extend_from_slice(problem.c);
+            self.last_rows = Some((last_rows, problem.low.len()));
         }
     }
 
@@ -800,19 +801,19 @@ mod tests {
         let c: Vec<f64> = (0..n * n).map(|k| if k % n <= k / n { 1.0 + 0.5 * wave(3 * k) } else { 0.0 }).collect();
         let a: Vec<f64> = (0..n).map(|k| 2.0 + wave(k)).collect();
         let (low, high) = (vec![-2.0; n], vec![2.0; n]);
-        let (mut kept, mut warm) = (DenseQp::new(n), Vec::new());
+        let (mut carried, mut warm) = (DenseQp::new(n), Vec::new());
         for step in 0..6 {
             let b: Vec<f64> = (0..n).map(|i| -1.0 + 0.05 * step as f64 * wave(i + 7)).collect();
             let problem = DenseProblem { g: &g, quadratic: n, a: &a, c: &c, b: &b, low: &low, high: &high };
-            assert_eq!(kept.solve(&problem, 0.0, &vec![0.0; n], &warm), DenseStatus::Solved);
+            assert_eq!(carried.solve(&problem, 0.0, &vec![0.0; n], &warm), DenseStatus::Solved);
             let mut fresh = DenseQp::new(n);
             assert_eq!(fresh.solve(&problem, 0.0, &vec![0.0; n], &warm), DenseStatus::Solved);
-            for (x, y) in kept.solution().iter().zip(fresh.solution()) {
-                assert!((x - y).abs() < 1e-10, "step {step}: {:?} against {:?}", kept.solution(), fresh.solution());
+            for (x, y) in carried.solution().iter().zip(fresh.solution()) {
+                assert!((x - y).abs() < 1e-10, "step {step}: {:?} against {:?}", carried.solution(), fresh.solution());
             }
-            assert!(kept.active().len() >= 3, "too few active constraints to test: {:?}", kept.active());
-            assert_eq!(kept.reuses, step, "the factors were not carried over at step {step}");
-            warm = kept.active().to_vec();
+            assert!(carried.active().len() >= 3, "too few active constraints to test: {:?}", carried.active());
+            assert_eq!(carried.reuses, step, "the factors were not carried over at step {step}");
+            warm = carried.active().to_vec();
         }
     }
 }
