@@ -402,3 +402,44 @@ fn hot_started_active_set_smpc_agrees_along_a_trajectory() {
         assert!(compared[1] >= 1, "no step relaxed a row at H = {h}: {compared:?}");
     }
 }
+
+/// The active-set route on plants it was not tuned on, along closed loops:
+/// car-following with drag (nonlinear, so the factors are built afresh at
+/// every step) and a coupled two-state linear plant (carried factors). It
+/// settles every step itself and agrees with Clarabel within 1e-6.
+#[test]
+fn active_set_smpc_agrees_with_clarabel_on_other_plants() {
+    fn closed_loop<S: System + Clone>(plant: S, start: &[f64], h: usize, label: &str) {
+        let make = |method| {
+            let mut config = SmpcConfig::new(0.1, 80, 0.98);
+            config.prediction_horizon = h;
+            config.solver = reference_settings(method);
+            Smpc::new(plant.clone(), config).unwrap()
+        };
+        let (fast, reference) = (make(QpMethod::ActiveSet), make(QpMethod::Clarabel));
+        let (mut sf, mut sr) = (fast.new_scratch(1), reference.new_scratch(1));
+        let (mut a, mut b) = (vec![0.0; plant.action_dim()], vec![0.0; plant.action_dim()]);
+        let (mut xi, mut next) = (vec![0.0; plant.noise_dim()], vec![0.0; plant.state_dim()]);
+        let mut s = start.to_vec();
+        let mut rng = stream(9, Purpose::Other, 0, 0);
+        let (mut relaxed, mut worst) = (0, 0.0f64);
+        for _ in 0..80 {
+            let rf = fast.act(&s, &mut a, &mut sf, 0);
+            let rr = reference.act(&s, &mut b, &mut sr, 0);
+            assert!(!rf.clarabel_fallback, "{label}, H = {h}, state {s:?}: handed to Clarabel");
+            assert_eq!(rf.softened, rr.softened, "{label}, H = {h}, state {s:?}");
+            relaxed += usize::from(rr.softened);
+            worst = worst.max((a[0] - b[0]).abs());
+            assert!((a[0] - b[0]).abs() < 1e-6, "{label}, H = {h}, state {s:?}: {} vs Clarabel {}", a[0], b[0]);
+            plant.sample_noise(&mut rng, &mut xi);
+            plant.step(&s[..], &b[..], &xi[..], &mut next[..]);
+            s.copy_from_slice(&next);
+        }
+        eprintln!("{label}, H = {h}: {relaxed} of 80 steps relaxed, largest action difference {worst:.1e}");
+        assert!(relaxed >= 1, "{label}, H = {h}: no step relaxed a row");
+    }
+    for h in [20, 80] {
+        closed_loop(ccrl_systems::CarFollowingDrag::new(Default::default()).unwrap(), &[5.0, 6.0, 6.0], h, "drag");
+        closed_loop(coupled_plant(), &[0.0, 0.0], h, "coupled linear");
+    }
+}
