@@ -21,6 +21,9 @@ use super::dense_qp::{DenseProblem, DenseQp, DenseStatus};
 use super::soft_qp::SOFT_TOLERANCE;
 use ccrl_core::bounds::ActionBounds;
 
+/// Most rounds of growing `S` in one solve (each a whole dense solve).
+const MAX_SOFT_ROUNDS: usize = 16;
+
 /// What a solve leaves for the next step's hot start: its active set and
 /// the rows it relaxed, named by tightened-row ids and bound ids
 /// (`declared + 2j (+1)` for the bounds of decision `j`), which the next
@@ -176,8 +179,9 @@ impl ActiveSetQp {
     /// stage size): the active set of a failed round is a worse guess.
     fn settle(&mut self, penalty: f64, prox: f64, start: &[f64], guess: (&[usize], usize, usize)) -> Option<bool> {
         self.iterations = 0;
-        // Every round but the last adds a row to `S`.
-        for _ in 0..=self.rhs.len() {
+        // Every round but the last adds a row to `S`; past a few rounds
+        // Clarabel's one solve is the cheaper way to the optimum.
+        for _ in 0..=self.rhs.len().min(MAX_SOFT_ROUNDS) {
             self.hot_start(guess.0, guess.1, guess.2);
             let status = self.solve_with_slacks(penalty, prox, start);
             self.iterations += self.solver.iterations();
