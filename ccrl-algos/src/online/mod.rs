@@ -18,10 +18,10 @@
 //!   step counters, with the accessors ([`OnlineController`]);
 //! - [`batch`]: gathering and scattering the rows of a batch;
 //! - [`dense_qp`] and [`active_set`]: the faster route, a dense
-//!   Goldfarb–Idnani solve of the QP in its decisions alone, exact when no
-//!   tightened row needs its slack, with Clarabel as the fallback
-//!   (`solver: (method: ActiveSet)`), and the two vector kernels
-//!   they and the condensing share.
+//!   Goldfarb–Idnani solve of the QP in its decisions and the slacks of
+//!   the rows that must relax, exact, with Clarabel as the fallback
+//!   (`solver: (method: ActiveSet)`), and the two vector kernels they and
+//!   the condensing share.
 //!
 //! A controller on top of it writes one function that walks its QP with a
 //! [`RowWriter`], one that builds the tube data the walk reads, and its
