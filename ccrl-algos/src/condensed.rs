@@ -11,7 +11,7 @@
 //! `λ_l = ĝ^x_l + A_lᵀ λ_{l+1}`: `O(H² n m + H n³)` in all.
 
 use crate::online::active_set::ActiveSetQp;
-use crate::online::dense_vector::axpy;
+use crate::online::dense_vector::{axpy, dot};
 use crate::tube::Tube;
 use ccrl_core::elementwise::wide;
 
@@ -199,8 +199,8 @@ impl Condensed {
     fn shift_and_smooth(&mut self, t: &Tube, rho: f64) {
         let big = self.dims.h * self.dims.m;
         let plan = &t.actions()[..big];
-        for r in 0..big {
-            self.qp.linear[r] -= (0..big).map(|c| self.qp.hessian[r * big + c] * plan[c]).sum::<f64>();
+        for (l, row) in self.qp.linear.iter_mut().zip(self.qp.hessian.chunks_exact(big)) {
+            *l -= dot(row, plan);
         }
         let m = self.dims.m;
         for i in 1..self.dims.h {
