@@ -38,39 +38,40 @@ mod x86 {
         }
     }
 
-    /// `head` bytes before the first `align`-aligned address of `d` (at
-    /// most `bytes`), the number of whole `align`-byte blocks after it, and
-    /// where the plainly copied tail begins.
-    fn split(d: *const u8, bytes: usize, align: usize) -> (usize, usize, usize) {
-        let head = d.align_offset(align).min(bytes);
-        let blocks = (bytes - head) / align;
-        (head, blocks, head + blocks * align)
+    /// Copies `src` into `dst` with `store`, one streaming store of `LANE`
+    /// bytes from a source address to a `LANE`-aligned destination, over
+    /// the whole lanes; the bytes before the first aligned address and
+    /// after the last whole lane are copied plainly. Then it fences: the
+    /// streaming stores are weakly ordered, and the tape goes to another
+    /// thread.
+    ///
+    /// # Safety
+    /// `store` must be sound for any such pair of addresses.
+    #[inline(always)]
+    unsafe fn copy_by<T: Copy, const LANE: usize>(dst: &mut [T], src: &[T], store: impl Fn(*const u8, *mut u8)) {
+        let bytes = std::mem::size_of_val(dst);
+        let (d, s) = (dst.as_mut_ptr().cast::<u8>(), src.as_ptr().cast::<u8>());
+        let head = d.align_offset(LANE).min(bytes);
+        let tail = head + (bytes - head) / LANE * LANE;
+        // SAFETY: `dst` and `src` are distinct slices of `bytes` bytes (one
+        // is borrowed mutably) and every offset below is under `bytes`.
+        // `T: Copy` has no drop glue, so copying its bytes is copying its
+        // values.
+        unsafe {
+            std::ptr::copy_nonoverlapping(s, d, head);
+            for at in (head..tail).step_by(LANE) {
+                store(s.add(at), d.add(at));
+            }
+            std::ptr::copy_nonoverlapping(s.add(tail), d.add(tail), bytes - tail);
+            _mm_sfence();
+        }
     }
 
     /// The copy with SSE2's 16-byte streaming stores (the x86-64 baseline).
     pub(super) fn copy_lanes<T: Copy>(dst: &mut [T], src: &[T]) {
-        let bytes = std::mem::size_of_val(dst);
-        let (d, s) = (dst.as_mut_ptr().cast::<u8>(), src.as_ptr().cast::<u8>());
-        // The streaming store needs a 16-byte aligned destination: the
-        // bytes before the first aligned address, and those after the last
-        // whole lane, are copied plainly.
-        let (head, lanes, tail) = split(d, bytes, 16);
-        // SAFETY: `dst` and `src` are distinct slices of `bytes` bytes (one
-        // is borrowed mutably); every offset below is under `bytes`, the
-        // stores at `d + head + 16 k` are 16-byte aligned, and SSE2 provides
-        // both intrinsics. `T: Copy` has no drop glue, so copying its bytes
-        // is copying its values.
+        // SAFETY: SSE2 is the x86-64 baseline; the destination is aligned.
         unsafe {
-            std::ptr::copy_nonoverlapping(s, d, head);
-            for k in 0..lanes {
-                let at = head + k * 16;
-                let v = _mm_loadu_si128(s.add(at).cast::<__m128i>());
-                _mm_stream_si128(d.add(at).cast::<__m128i>(), v);
-            }
-            std::ptr::copy_nonoverlapping(s.add(tail), d.add(tail), bytes - tail);
-            // Streaming stores are weakly ordered: fence them before the
-            // tape is handed to another thread.
-            _mm_sfence();
+            copy_by::<T, 16>(dst, src, |s, d| _mm_stream_si128(d.cast::<__m128i>(), _mm_loadu_si128(s.cast())));
         }
     }
 
@@ -80,20 +81,9 @@ mod x86 {
     /// The processor must have AVX-512F.
     #[target_feature(enable = "avx512f")]
     pub(super) unsafe fn copy_lines<T: Copy>(dst: &mut [T], src: &[T]) {
-        let bytes = std::mem::size_of_val(dst);
-        let (d, s) = (dst.as_mut_ptr().cast::<u8>(), src.as_ptr().cast::<u8>());
-        let (head, lines, tail) = split(d, bytes, 64);
-        // SAFETY: as in `copy_lanes`, with 64-byte aligned stores; the
-        // caller guarantees AVX-512F.
+        // SAFETY: the caller guarantees AVX-512F; the destination is aligned.
         unsafe {
-            std::ptr::copy_nonoverlapping(s, d, head);
-            for k in 0..lines {
-                let at = head + k * 64;
-                let v = _mm512_loadu_si512(s.add(at).cast::<__m512i>());
-                _mm512_stream_si512(d.add(at).cast::<__m512i>(), v);
-            }
-            std::ptr::copy_nonoverlapping(s.add(tail), d.add(tail), bytes - tail);
-            _mm_sfence();
+            copy_by::<T, 64>(dst, src, |s, d| _mm512_stream_si512(d.cast::<__m512i>(), _mm512_loadu_si512(s.cast())));
         }
     }
 }
