@@ -204,6 +204,8 @@ impl ActiveSetQp {
             }
             self.soft.sort_unstable();
         }
+        // The guess in the solver's indices of the grown `S`, for `leave`.
+        self.hot_start(guess.0, guess.1, guess.2);
         None
     }
 
