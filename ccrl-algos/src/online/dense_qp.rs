@@ -138,11 +138,13 @@ pub struct DenseQp {
     iterations: u32,
     rounds: u32,
     blocking: Option<usize>,
-    /// The general rows and bound count of the last solve, if it ended
-    /// solved: its `J`, `R` and active set then stay valid for a problem
+    /// The general rows of the last solve that ended solved: its `J`, `R`
+    /// and active set then stay valid for a problem
     /// with the same `G`, `prox` and constraints (a linear plant's SMPC
     /// keeps them from step to step), whatever the right-hand sides.
-    last_rows: Option<(Vec<f64>, usize)>,
+    last_rows: Vec<f64>,
+    /// The bound count of that solve; `None` when there is none to reuse.
+    last_bounds: Option<usize>,
     /// Solves in a row that started from the last one's factors.
     reuses: u32,
     /// The constraints the hot start names (a scratch of `retarget`).
@@ -188,7 +190,8 @@ impl DenseQp {
             iterations: 0,
             rounds: 0,
             blocking: None,
-            last_rows: None,
+            last_rows: Vec::new(),
+            last_bounds: None,
             reuses: 0,
             wanted: Vec::new(),
             factored: Vec::new(),
@@ -261,7 +264,8 @@ impl DenseQp {
         let (n, k) = (problem.a.len(), problem.quadratic);
         assert!(k <= n && problem.g.len() == k * k, "G must be k x k for k <= n variables");
         assert_eq!(start.len(), n, "the start must have n entries");
-        let reusable = self.n == n && self.factors_fit(problem, prox);
+        let same_rows = self.n == n && self.same_rows(problem);
+        let reusable = same_rows && self.same_factor(problem, prox) && self.reuses < MAX_REUSES;
         self.fit(n);
         self.iterations = 0;
         self.blocking = None;
@@ -272,7 +276,7 @@ impl DenseQp {
             #[inline(always)]
             || self.proximal_rounds(problem, prox, start, warm, reusable),
         );
-        self.keep_factors(problem, status == DenseStatus::Solved);
+        self.keep_rows(problem, status == DenseStatus::Solved, same_rows);
         self.multipliers.clear();
         self.multipliers.resize(problem.constraints(), 0.0);
         for (&i, &u) in self.active.iter().zip(&self.u) {
@@ -284,25 +288,31 @@ impl DenseQp {
     /// Forgets the last solve's factors: the next solve builds its own, so
     /// its result depends on its problem alone.
     pub fn forget(&mut self) {
-        self.last_rows = None;
+        self.last_bounds = None;
     }
 
-    /// Whether the last solve's `J`, `R` and active set hold for `problem`.
-    fn factors_fit(&self, problem: &DenseProblem<'_>, prox: f64) -> bool {
-        let same_g = prox == self.factored_prox && self.factored.as_slice() == problem.g;
-        let same_rows =
-            self.last_rows.as_ref().is_some_and(|(c, b)| c.as_slice() == problem.c && *b == problem.low.len());
-        same_g && same_rows && self.reuses < MAX_REUSES
+    /// Whether `problem` has the last solved problem's constraint normals.
+    fn same_rows(&self, problem: &DenseProblem<'_>) -> bool {
+        self.last_bounds == Some(problem.low.len()) && self.last_rows.as_slice() == problem.c
     }
 
-    /// Keeps the constraints of a solved problem for the next solve.
-    fn keep_factors(&mut self, problem: &DenseProblem<'_>, solved: bool) {
-        let mut last_rows = self.last_rows.take().map(|(c, _)| c).unwrap_or_default();
-        if solved {
-            last_rows.clear();
-            last_rows.extend_from_slice(problem.c);
-            self.last_rows = Some((last_rows, problem.low.len()));
+    /// Whether the factor of `G + prox I` at hand is `problem`'s.
+    fn same_factor(&self, problem: &DenseProblem<'_>, prox: f64) -> bool {
+        prox == self.factored_prox && self.factored.as_slice() == problem.g
+    }
+
+    /// Keeps the constraint normals of a solved problem for the next solve
+    /// (`same`: they are those kept already).
+    fn keep_rows(&mut self, problem: &DenseProblem<'_>, solved: bool, same: bool) {
+        if !solved {
+            self.last_bounds = None;
+            return;
         }
+        if !same {
+            self.last_rows.clear();
+            self.last_rows.extend_from_slice(problem.c);
+        }
+        self.last_bounds = Some(problem.low.len());
     }
 
     #[inline(always)]
