@@ -86,8 +86,9 @@ pub struct IterationTiming {
     /// Share of the metered iteration's thread time spent in products.
     pub product_share: f64,
     /// Shares of the metered iteration's thread time in the actor's passes,
-    /// the critic, the plant and its Jacobians, and the optimisers (the
-    /// products lie inside the first two).
+    /// the critic, the networks' element-wise passes, the plant and its
+    /// Jacobians, and the optimisers (the products and the element-wise
+    /// passes lie inside the first two).
     pub phase_shares: PhaseShares,
     /// Share of the metered iteration's wall time outside the parallel
     /// regions.
@@ -134,6 +135,10 @@ pub struct PhaseShares {
     pub actor: f64,
     /// The critic's passes and fit, products included.
     pub critic: f64,
+    /// The networks' element-wise passes (bias and activation, slopes and
+    /// bias sums, the squash, number-type conversions, tape copies), in the
+    /// actor's passes and the critic.
+    pub elementwise: f64,
     /// The plant's steps and Jacobians, and the adjoint's step.
     pub plant: f64,
     /// Both Adam steps.
@@ -146,6 +151,7 @@ impl PhaseShares {
         Self {
             actor: share(Phase::Network),
             critic: share(Phase::Critic),
+            elementwise: share(Phase::Elementwise),
             plant: share(Phase::Plant),
             optimiser: share(Phase::Optimiser),
         }
@@ -342,15 +348,16 @@ fn markdown(config: &ExperimentConfig, plan: &TrainingBenchPlan, timings: &[Iter
             t.product_rate()
         );
     }
-    md.push_str("\nWhere the metered iteration spent its time: shares of thread time (wall time times threads); the products lie inside the actor's passes and the critic; serial is the share of wall time outside the parallel regions.\n\n| actor passes | threads | products | actor passes | critic | plant, Jacobians, adjoint step | optimisers | serial |\n|---|---|---|---|---|---|---|---|\n");
+    md.push_str("\nWhere the metered iteration spent its time: shares of thread time (wall time times threads); the products and the element-wise passes lie inside the actor's passes and the critic; serial is the share of wall time outside the parallel regions.\n\n| actor passes | threads | products | element-wise passes | actor passes | critic | plant, Jacobians, adjoint step | optimisers | serial |\n|---|---|---|---|---|---|---|---|---|\n");
     for t in timings {
         let (p, pct) = (&t.phase_shares, |x: f64| format!("{:.0}%", 100.0 * x));
         let _ = writeln!(
             md,
-            "| {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             precision_name(t.precision),
             t.threads,
             pct(t.product_share),
+            pct(p.elementwise),
             pct(p.actor),
             pct(p.critic),
             pct(p.plant),
@@ -406,12 +413,12 @@ fn shape_table(md: &mut String, t: &IterationTiming) {
 
 fn csv(timings: &[IterationTiming]) -> String {
     let mut s = String::from(
-        "precision,threads,median_seconds,flops,floor_seconds,floor_multiple,product_share,actor_share,critic_share,plant_share,optimiser_share,serial_share\n",
+        "precision,threads,median_seconds,flops,floor_seconds,floor_multiple,product_share,elementwise_share,actor_share,critic_share,plant_share,optimiser_share,serial_share\n",
     );
     for t in timings {
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{}",
             precision_name(t.precision),
             t.threads,
             t.median,
@@ -419,6 +426,7 @@ fn csv(timings: &[IterationTiming]) -> String {
             t.floor,
             t.floor_multiple(),
             t.product_share,
+            t.phase_shares.elementwise,
             t.phase_shares.actor,
             t.phase_shares.critic,
             t.phase_shares.plant,
@@ -434,7 +442,7 @@ mod tests {
     use super::*;
 
     fn timing(seconds: Vec<f64>, floors: Vec<f64>) -> IterationTiming {
-        let shares = PhaseShares { actor: 0.0, critic: 0.0, plant: 0.0, optimiser: 0.0 };
+        let shares = PhaseShares { actor: 0.0, critic: 0.0, elementwise: 0.0, plant: 0.0, optimiser: 0.0 };
         IterationTiming {
             precision: Precision::F32,
             threads: 1,

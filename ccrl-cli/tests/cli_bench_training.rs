@@ -40,6 +40,12 @@ fn times_iterations_and_counts_their_products() {
         let actor = tiny_actor_flops();
         assert!(flops > actor && flops < 2.0 * actor, "{flops} against the actor's {actor}");
         assert!(median > 0.0 && floor > 0.0, "{row:?}");
+        // The products and the element-wise passes are disjoint parts of
+        // the networks' passes (actor and critic): each is a real share,
+        // and together they fit inside the passes, up to the timers' grain.
+        let (products, elementwise, actor, critic) = (num(6), num(7), num(8), num(9));
+        assert!(elementwise > 0.0 && products > 0.0, "{row:?}");
+        assert!(products + elementwise <= actor + critic + 0.02, "{row:?}");
     }
     let md = std::fs::read_to_string(out.join("training_time.md")).unwrap();
     assert!(md.contains("| f32 | 2 |"), "{md}");

@@ -11,6 +11,7 @@
 //! a sweep over memory: the slope and the bias gradient are one.
 
 use crate::activation::Activation;
+use crate::phase_meter::{self, Phase};
 use crate::scalar::NetScalar;
 
 /// Runs `pass` compiled for the widest vector instructions this processor
@@ -20,10 +21,18 @@ pub fn wide<R>(pass: impl FnOnce() -> R) -> R {
     pulp::Arch::new().dispatch(pass)
 }
 
+/// [`wide`] for a pass over a network's layer, its time counted as
+/// [`Phase::Elementwise`] while the phase meter is on.
+#[inline(always)]
+pub fn layer_pass<R>(pass: impl FnOnce() -> R) -> R {
+    let _span = phase_meter::span(Phase::Elementwise);
+    wide(pass)
+}
+
 /// Every column `j` of the `rows`-row column-major `out`:
 /// `out[i, j] = act(out[i, j] + bias[j])`.
 pub fn bias_activate_columns<T: NetScalar>(out: &mut [T], rows: usize, bias: &[T], act: Activation) {
-    wide(
+    layer_pass(
         #[inline(always)]
         || {
             for (col, &b) in out.chunks_exact_mut(rows).zip(bias) {
@@ -37,7 +46,7 @@ pub fn bias_activate_columns<T: NetScalar>(out: &mut [T], rows: usize, bias: &[T
 /// `width` values after another:
 /// `out[j + width p] = act(out[j + width p] + bias[j])`.
 pub fn bias_activate_rows<T: NetScalar>(out: &mut [T], width: usize, bias: &[T], act: Activation) {
-    wide(
+    layer_pass(
         #[inline(always)]
         || {
             for sample in out.chunks_exact_mut(width) {
@@ -59,7 +68,7 @@ pub fn scale_by_slope_and_sum_rows<T: NetScalar>(
     act: Activation,
     (sums, lanes): (&mut [T], &mut [T]),
 ) {
-    wide(
+    layer_pass(
         #[inline(always)]
         || match act {
             Activation::Relu => gate_and_sum_rows(out, (d, y), width, (sums, lanes), relu_gate),
@@ -108,7 +117,7 @@ fn gate_and_sum_rows<T: NetScalar>(
 /// or write zero" becomes a masked store of the zeros, which some
 /// processors run many times slower than a plain store.
 pub fn scale_by_slope<T: NetScalar>(out: &mut [T], d: &[T], y: &[T], act: Activation) {
-    wide(
+    layer_pass(
         #[inline(always)]
         || slope_into(out, d, y, act),
     )
@@ -124,7 +133,7 @@ pub fn scale_by_slope_and_sum<T: NetScalar>(
     act: Activation,
     sums: &mut [T],
 ) {
-    wide(
+    layer_pass(
         #[inline(always)]
         || match act {
             Activation::Relu => gate_and_sum_columns(out, (d, y), rows, sums, relu_gate),
@@ -158,7 +167,7 @@ fn relu_gate<T: NetScalar>(d: T, y: T) -> T {
 /// Adds each column's sum of the `rows`-row column-major `d` to `sums[j]`;
 /// each sum is [`column_sum`]'s, to the bit.
 pub fn add_column_sums<T: NetScalar>(d: &[T], rows: usize, sums: &mut [T]) {
-    wide(
+    layer_pass(
         #[inline(always)]
         || column_sums_into(d, rows, sums),
     )

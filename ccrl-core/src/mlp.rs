@@ -21,6 +21,7 @@ use crate::elementwise::{
     scale_by_slope_and_sum_rows,
 };
 use crate::input_map::InputMap;
+use crate::phase_meter::{self, Phase};
 use crate::scalar::NetScalar;
 use crate::stream_copy::copy_streaming;
 use crate::{Error, Result};
@@ -392,6 +393,7 @@ impl Mlp {
                 break;
             }
             if !(tape.lean && l == 0) {
+                let _span = phase_meter::span(Phase::Elementwise);
                 copy_streaming(&mut tape.hidden[l][..rows * layer.outputs], out);
             }
             std::mem::swap(&mut current, &mut next);
@@ -434,6 +436,7 @@ impl Mlp {
 
     /// The output layer's bias, and the output map if any, on its product.
     fn finish_outputs<T: NetScalar>(&self, out: &mut [T], rows: usize, bias: &[T]) {
+        let _span = phase_meter::span(Phase::Elementwise);
         for (j, (col, &b)) in out.chunks_exact_mut(rows).zip(bias).enumerate() {
             match &self.output {
                 None => col.iter_mut().for_each(|v| *v += b),
@@ -538,6 +541,7 @@ impl Mlp {
 
     /// The output cotangent into `a`, through the output map's scale.
     fn seed_output_cotangent<T: NetScalar>(&self, d_out: &[T], rows: usize, a: &mut [T]) {
+        let _span = phase_meter::span(Phase::Elementwise);
         a[..d_out.len()].copy_from_slice(d_out);
         if let Some(map) = &self.output {
             for (col, s) in a[..d_out.len()].chunks_exact_mut(rows).zip(&map.scale) {
@@ -670,6 +674,7 @@ impl Mlp {
     /// respect to the mapped inputs.
     fn unmap_input_gradient<T: NetScalar>(&self, dx: &mut [T], rows: usize) {
         if let Some(map) = &self.input {
+            let _span = phase_meter::span(Phase::Elementwise);
             for (col, s) in dx.chunks_exact_mut(rows).zip(&map.scale) {
                 let inv = T::from_f64(1.0 / s);
                 col.iter_mut().for_each(|v| *v *= inv);
@@ -713,6 +718,7 @@ impl Mlp {
 fn add_transposed_product<T: NetScalar>(g: &mut [T], d: MatRef<'_, T>, x: MatRef<'_, T>, t: &mut [T]) {
     let (inputs, outputs) = (x.ncols(), d.ncols());
     T::gemm(MatMut::from_column_major_slice_mut(t, outputs, inputs), false, d.transpose(), x);
+    let _span = phase_meter::span(Phase::Elementwise);
     for (j, col) in g.chunks_exact_mut(inputs).enumerate() {
         for (i, v) in col.iter_mut().enumerate() {
             *v += t[j + outputs * i];

@@ -27,11 +27,16 @@ pub enum Phase {
     /// Wall time of the parallel regions, on the thread that starts them:
     /// what is not in them is serial.
     Parallel,
+    /// The networks' element-wise passes, inside [`Phase::Network`] and
+    /// [`Phase::Critic`]: bias and activation, slopes and bias sums, the
+    /// squash, conversions between number types, and the tape copies.
+    Elementwise,
 }
 
 impl Phase {
     /// Every phase, in the order they are reported.
-    pub const ALL: [Phase; 5] = [Phase::Network, Phase::Plant, Phase::Critic, Phase::Optimiser, Phase::Parallel];
+    pub const ALL: [Phase; 6] =
+        [Phase::Network, Phase::Plant, Phase::Critic, Phase::Optimiser, Phase::Parallel, Phase::Elementwise];
 
     fn index(self) -> usize {
         self as usize
@@ -39,12 +44,12 @@ impl Phase {
 }
 
 static ON: AtomicBool = AtomicBool::new(false);
-static NANOS: [AtomicU64; 5] = [const { AtomicU64::new(0) }; 5];
+static NANOS: [AtomicU64; Phase::ALL.len()] = [const { AtomicU64::new(0) }; Phase::ALL.len()];
 
 /// Seconds per phase between [`start`] and [`stop`], summed over threads.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct PhaseTally {
-    seconds: [f64; 5],
+    seconds: [f64; Phase::ALL.len()],
 }
 
 impl PhaseTally {
@@ -63,7 +68,7 @@ pub fn start() {
 /// Switches the meter off and returns what it measured since [`start`].
 pub fn stop() -> PhaseTally {
     ON.store(false, Ordering::SeqCst);
-    let mut seconds = [0.0; 5];
+    let mut seconds = [0.0; Phase::ALL.len()];
     for (s, n) in seconds.iter_mut().zip(&NANOS) {
         *s = n.load(Ordering::SeqCst) as f64 * 1e-9;
     }

@@ -2,6 +2,7 @@
 
 use crate::bounds::ActionBounds;
 use crate::mlp::{Mlp, MlpOneScratch, MlpTape};
+use crate::phase_meter::{self, Phase};
 use crate::scalar::NetScalar;
 use crate::squash::TanhSquash;
 use crate::{Error, Result};
@@ -81,6 +82,7 @@ impl Actor {
 
     /// Squashes the raw outputs in `tape` into `actions` (column-major).
     pub fn squash_outputs<T: NetScalar>(&self, tape: &MlpTape<T>, actions: &mut [f64]) {
+        let _span = phase_meter::span(Phase::Elementwise);
         let rows = tape.rows();
         let squash = self.squash();
         for (k, (dst, raw)) in actions.chunks_exact_mut(rows).zip(tape.output().chunks_exact(rows)).enumerate() {

@@ -3,7 +3,7 @@
 //! pulls an action cotangent back to the weights and the state.
 
 use super::forward::StepPolicy;
-use crate::elementwise::wide;
+use crate::elementwise::layer_pass;
 use crate::mlp::{MlpScratch, MlpTape};
 use crate::phase_meter::{self, Phase};
 use crate::policy::Actor;
@@ -66,7 +66,7 @@ impl<T: NetScalar> ActorPasses<T> {
         let _span = phase_meter::span(Phase::Network);
         let n = self.n;
         let inputs = &mut self.inputs[t * self.cap * n..][..rows * n];
-        wide(
+        layer_pass(
             #[inline(always)]
             || inputs.iter_mut().zip(states).for_each(|(dst, src)| *dst = T::from_f64(*src)),
         );
@@ -96,7 +96,7 @@ impl<T: NetScalar> ActorPasses<T> {
         let squash = actor.squash();
         let columns =
             self.cotangent[..g.len()].chunks_exact_mut(rows).zip(g.chunks_exact(rows).zip(actions.chunks_exact(rows)));
-        wide(
+        layer_pass(
             #[inline(always)]
             || {
                 for (k, (ct, (gc, ac))) in columns.enumerate() {
@@ -117,7 +117,7 @@ impl<T: NetScalar> ActorPasses<T> {
             &mut self.scratch,
         );
         let dx = &self.dx[..rows * n];
-        wide(
+        layer_pass(
             #[inline(always)]
             || lam.iter_mut().zip(dx).for_each(|(l, d)| *l += d.to_f64()),
         );
