@@ -6,7 +6,10 @@
 //! Each variant (number type of the actor's passes, thread count) gets a
 //! trainer of its own, and the variants take turns, one iteration each, so
 //! that a shared machine's slow spells fall on all of them alike; medians
-//! are reported. After the untimed iterations, one further iteration per
+//! are reported. Every other round runs them in reverse order: on this
+//! project's machines a variant ran 1-3% faster second in a round than
+//! first, and alternating the order cancels that from the ratios between
+//! variants. After the untimed iterations, one further iteration per
 //! variant runs with the [`product_meter`] on: it counts every product's
 //! shape and the time spent in products. The product floor is the sum of
 //! count times each shape's time alone on one thread, divided by the thread
@@ -243,7 +246,8 @@ pub(crate) fn bench_training_on<S: Plant>(
         // shapes are timed once per round; the last round's times are kept
         // for the per-shape table.
         latest_alone.clear();
-        for (k, (pool, trainer)) in runs.iter_mut().enumerate() {
+        for k in round_order(runs.len(), round) {
+            let (pool, trainer) = &mut runs[k];
             let start = Instant::now();
             pool.install(|| trainer.next_iter())?;
             seconds[k].push(start.elapsed().as_secs_f64());
@@ -300,6 +304,16 @@ impl Metered {
 
 /// Seconds the tallied products take on one thread at the times of one
 /// product alone in `alone`; a shape not there yet is timed now.
+/// The variants' order in round `round`: forwards, then backwards.
+fn round_order(variants: usize, round: usize) -> Vec<usize> {
+    let order = 0..variants;
+    if round.is_multiple_of(2) {
+        order.collect()
+    } else {
+        order.rev().collect()
+    }
+}
+
 fn floor_seconds(tally: &ProductTally, alone: &mut BTreeMap<ProductShape, f64>) -> f64 {
     tally
         .calls
@@ -331,7 +345,7 @@ fn precision_name(p: Precision) -> &'static str {
 
 fn markdown(config: &ExperimentConfig, plan: &TrainingBenchPlan, timings: &[IterationTiming]) -> String {
     let mut md = format!(
-        "# One training iteration of {}\n\nMedian over {} iterations per variant (after {} untimed), the variants taking turns. Floor: the iteration's own products (counted on one metered iteration) timed alone on one thread, divided by the threads, again after every timed iteration; × floor is the median of each round's ratio.\n\n| actor passes | threads | median (s) | min–max (s) | GFLOP | floor (s) | × floor | product rate (GFLOP/s per thread) |\n|---|---|---|---|---|---|---|---|\n",
+        "# One training iteration of {}\n\nMedian over {} iterations per variant (after {} untimed), the variants taking turns (in reverse order every other round). Floor: the iteration's own products (counted on one metered iteration) timed alone on one thread, divided by the threads, again after every timed iteration; × floor is the median of each round's ratio.\n\n| actor passes | threads | median (s) | min–max (s) | GFLOP | floor (s) | × floor | product rate (GFLOP/s per thread) |\n|---|---|---|---|---|---|---|---|\n",
         config.name, plan.iterations, plan.warmup
     );
     for t in timings {
@@ -469,5 +483,13 @@ mod tests {
         let faster = timing(vec![1.0, 1.0, 0.5], vec![1.0; 3]);
         assert_eq!(t.speedup_to(&faster), 4.0);
         assert_eq!(t.median / faster.median, 2.0);
+    }
+
+    #[test]
+    fn every_other_round_runs_the_variants_backwards() {
+        assert_eq!(round_order(3, 0), [0, 1, 2]);
+        assert_eq!(round_order(3, 1), [2, 1, 0]);
+        assert_eq!(round_order(3, 2), [0, 1, 2]);
+        assert!(round_order(0, 1).is_empty());
     }
 }
