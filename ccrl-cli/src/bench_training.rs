@@ -302,8 +302,6 @@ impl Metered {
     }
 }
 
-/// Seconds the tallied products take on one thread at the times of one
-/// product alone in `alone`; a shape not there yet is timed now.
 /// The variants' order in round `round`: forwards, then backwards.
 fn round_order(variants: usize, round: usize) -> Vec<usize> {
     let order = 0..variants;
@@ -314,6 +312,8 @@ fn round_order(variants: usize, round: usize) -> Vec<usize> {
     }
 }
 
+/// Seconds the tallied products take on one thread at the times of one
+/// product alone in `alone`; a shape not there yet is timed now.
 fn floor_seconds(tally: &ProductTally, alone: &mut BTreeMap<ProductShape, f64>) -> f64 {
     tally
         .calls
