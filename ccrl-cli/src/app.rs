@@ -173,7 +173,7 @@ enum Command {
         short_horizon: usize,
         /// Time whole training iterations of the CCAC experiment TARGET
         /// instead, against their matrix-product floor: writes
-        /// training_time.md and training_time.csv.
+        /// training_time.md, training_time.csv and training_rounds.csv.
         #[arg(long)]
         training: bool,
         /// With --training: timed iterations per variant.

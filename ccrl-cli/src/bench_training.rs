@@ -21,9 +21,14 @@
 //! multiple of the floor is the median of each round's ratio, and the
 //! speed-up from one to two threads the median of each round's ratio too.
 //! On a shared machine whose speed drifts by a fifth within a minute, the
-//! ratio of two medians taken apart would move with the drift.
+//! ratio of two medians taken apart would move with the drift. Each round
+//! also records how much of the machine's processor time the host took
+//! ([`crate::host_steal`]): the one-to-two-thread speed-up is given again
+//! over the quiet rounds alone.
 
+use crate::bench_training_report::{csv, markdown, rounds_csv};
 use crate::config::{AlgorithmConfig, ExperimentConfig};
+use crate::host_steal::CpuTimes;
 use crate::run::InputError;
 use anyhow::{Context, Result};
 use ccrl_algos::method::Method;
@@ -34,7 +39,6 @@ use ccrl_core::product_meter::{self, ProductShape, ProductTally};
 use ccrl_core::scalar::Precision;
 use ccrl_core::Plant;
 use std::collections::BTreeMap;
-use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -98,6 +102,10 @@ pub struct IterationTiming {
     pub serial_share: f64,
     /// The metered iteration's products shape by shape, largest first.
     pub shapes: Vec<ShapeTiming>,
+    /// The host's share of the machine's processor time over each timed
+    /// round, every variant's iteration and floor included (the same for
+    /// all variants); `None` where the system does not report it.
+    pub steal: Vec<Option<f64>>,
 }
 
 /// One product shape's time inside the metered iteration and alone.
@@ -176,6 +184,19 @@ impl IterationTiming {
         median(&ratios)
     }
 
+    /// [`IterationTiming::speedup_to`] over only the rounds in which the
+    /// host took at most `limit` of the machine's processor time, and how
+    /// many rounds those were; `None` when no round is known to be that
+    /// quiet.
+    pub fn quiet_speedup_to(&self, faster: &IterationTiming, limit: f64) -> Option<(f64, usize)> {
+        let ratios: Vec<f64> = (self.seconds.iter().zip(&faster.seconds))
+            .zip(&self.steal)
+            .filter(|(_, steal)| steal.is_some_and(|s| s <= limit))
+            .map(|((a, b), _)| a / b)
+            .collect();
+        (!ratios.is_empty()).then(|| (median(&ratios), ratios.len()))
+    }
+
     /// The isolated products' rate, GFLOP/s per thread.
     pub fn product_rate(&self) -> f64 {
         self.flops / (self.floor * self.threads as f64) / 1e9
@@ -183,7 +204,8 @@ impl IterationTiming {
 }
 
 /// `ccrl-cli bench --training EXPERIMENT [--out DIR]`: measures and writes
-/// `training_time.md` and `training_time.csv` [default: `results/<name>/`].
+/// `training_time.md`, `training_time.csv` and `training_rounds.csv`
+/// [default: `results/<name>/`].
 pub fn bench_training(path: &Path, out: Option<PathBuf>, plan: &TrainingBenchPlan) -> Result<Vec<IterationTiming>> {
     plan.validate()?;
     let config = ExperimentConfig::load(path).map_err(InputError)?;
@@ -201,6 +223,8 @@ pub fn bench_training(path: &Path, out: Option<PathBuf>, plan: &TrainingBenchPla
     let md = markdown(&config, plan, &timings);
     std::fs::write(out.join("training_time.md"), &md).with_context(|| format!("cannot write {}", out.display()))?;
     std::fs::write(out.join("training_time.csv"), csv(&timings))
+        .with_context(|| format!("cannot write {}", out.display()))?;
+    std::fs::write(out.join("training_rounds.csv"), rounds_csv(&timings))
         .with_context(|| format!("cannot write {}", out.display()))?;
     print!("{md}");
     eprintln!("wrote {}", out.join("training_time.md").display());
@@ -240,8 +264,10 @@ pub(crate) fn bench_training_on<S: Plant>(
         .collect::<Result<_>>()?;
     let mut seconds = vec![Vec::with_capacity(plan.iterations); runs.len()];
     let mut floors = vec![Vec::with_capacity(plan.iterations); runs.len()];
+    let mut steal = Vec::with_capacity(plan.iterations);
     let mut latest_alone: BTreeMap<bool, BTreeMap<ProductShape, f64>> = BTreeMap::new();
     for round in 0..plan.iterations {
+        let round_start = CpuTimes::now();
         // Variants of one number type have the same products: their
         // shapes are timed once per round; the last round's times are kept
         // for the per-shape table.
@@ -256,6 +282,7 @@ pub(crate) fn bench_training_on<S: Plant>(
             let alone = latest_alone.entry(single).or_default();
             floors[k].push(floor_seconds(tally, alone) / variants[k].1 as f64);
         }
+        steal.push(round_start.zip(CpuTimes::now()).and_then(|(a, b)| b.steal_share_since(&a)));
         eprintln!("round {} of {}", round + 1, plan.iterations);
     }
     let timings = variants
@@ -274,6 +301,7 @@ pub(crate) fn bench_training_on<S: Plant>(
             product_share: m.products.seconds / m.thread_seconds,
             phase_shares: PhaseShares::of(&m.phases, m.thread_seconds),
             serial_share: m.serial_share,
+            steal: steal.clone(),
         })
         .collect();
     Ok(timings)
@@ -325,7 +353,7 @@ fn floor_seconds(tally: &ProductTally, alone: &mut BTreeMap<ProductShape, f64>) 
         .sum()
 }
 
-fn median(xs: &[f64]) -> f64 {
+pub(crate) fn median(xs: &[f64]) -> f64 {
     let mut v = xs.to_vec();
     v.sort_by(f64::total_cmp);
     let n = v.len();
@@ -334,121 +362,6 @@ fn median(xs: &[f64]) -> f64 {
     } else {
         0.5 * (v[n / 2 - 1] + v[n / 2])
     }
-}
-
-fn precision_name(p: Precision) -> &'static str {
-    match p {
-        Precision::F32 => "f32",
-        Precision::F64 => "f64",
-    }
-}
-
-fn markdown(config: &ExperimentConfig, plan: &TrainingBenchPlan, timings: &[IterationTiming]) -> String {
-    let mut md = format!(
-        "# One training iteration of {}\n\nMedian over {} iterations per variant (after {} untimed), the variants taking turns (in reverse order every other round). Floor: the iteration's own products (counted on one metered iteration) timed alone on one thread, divided by the threads, again after every timed iteration; × floor is the median of each round's ratio.\n\n| actor passes | threads | median (s) | min–max (s) | GFLOP | floor (s) | × floor | product rate (GFLOP/s per thread) |\n|---|---|---|---|---|---|---|---|\n",
-        config.name, plan.iterations, plan.warmup
-    );
-    for t in timings {
-        let (lo, hi) = t.seconds.iter().fold((f64::INFINITY, 0.0f64), |(l, h), &s| (l.min(s), h.max(s)));
-        let _ = writeln!(
-            md,
-            "| {} | {} | {:.4} | {lo:.4}–{hi:.4} | {:.2} | {:.4} | {:.2} | {:.1} |",
-            precision_name(t.precision),
-            t.threads,
-            t.median,
-            t.flops / 1e9,
-            t.floor,
-            t.floor_multiple(),
-            t.product_rate()
-        );
-    }
-    md.push_str("\nWhere the metered iteration spent its time: shares of thread time (wall time times threads); the products and the element-wise passes lie inside the actor's passes and the critic; serial is the share of wall time outside the parallel regions.\n\n| actor passes | threads | products | element-wise passes | actor passes | critic | plant, Jacobians, adjoint step | optimisers | serial |\n|---|---|---|---|---|---|---|---|---|\n");
-    for t in timings {
-        let (p, pct) = (&t.phase_shares, |x: f64| format!("{:.0}%", 100.0 * x));
-        let _ = writeln!(
-            md,
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
-            precision_name(t.precision),
-            t.threads,
-            pct(t.product_share),
-            pct(p.elementwise),
-            pct(p.actor),
-            pct(p.critic),
-            pct(p.plant),
-            pct(p.optimiser),
-            pct(t.serial_share)
-        );
-    }
-    for t in timings.iter().filter(|t| t.threads == 1) {
-        shape_table(&mut md, t);
-    }
-    for p in &plan.precisions {
-        let of = |n| timings.iter().find(|t| t.precision == *p && t.threads == n);
-        if let (Some(one), Some(two)) = (of(1), of(2)) {
-            let _ = writeln!(
-                md,
-                "\n{}: 1 to 2 threads, {:.2}x faster (median of each round's ratio).",
-                precision_name(*p),
-                one.speedup_to(two)
-            );
-        }
-    }
-    md
-}
-
-/// The one-thread metered iteration's products by shape: where the
-/// products run slower than alone.
-fn shape_table(md: &mut String, t: &IterationTiming) {
-    let _ = write!(
-        md,
-        "\nProducts of the metered {} iteration on one thread, by shape (`dst rows x inner x cols`; `T` marks an operand read transposed, `+=` a product added to its destination):\n\n| shape | calls | GFLOP | inside (s) | alone (s) | inside / alone |\n|---|---|---|---|---|---|\n",
-        precision_name(t.precision)
-    );
-    for s in &t.shapes {
-        let sh = &s.shape;
-        let mark = |transposed: bool| if transposed { "T" } else { "" };
-        let _ = writeln!(
-            md,
-            "| {} x {}{} x {}{}{} | {} | {:.2} | {:.4} | {:.4} | {:.2} |",
-            sh.rows,
-            sh.inner,
-            mark(sh.lhs_transposed),
-            sh.cols,
-            mark(sh.rhs_transposed),
-            if sh.accumulate { " +=" } else { "" },
-            s.calls,
-            sh.flops() * s.calls as f64 / 1e9,
-            s.inside,
-            s.alone,
-            s.inside / s.alone
-        );
-    }
-}
-
-fn csv(timings: &[IterationTiming]) -> String {
-    let mut s = String::from(
-        "precision,threads,median_seconds,flops,floor_seconds,floor_multiple,product_share,elementwise_share,actor_share,critic_share,plant_share,optimiser_share,serial_share\n",
-    );
-    for t in timings {
-        let _ = writeln!(
-            s,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{}",
-            precision_name(t.precision),
-            t.threads,
-            t.median,
-            t.flops,
-            t.floor,
-            t.floor_multiple(),
-            t.product_share,
-            t.phase_shares.elementwise,
-            t.phase_shares.actor,
-            t.phase_shares.critic,
-            t.phase_shares.plant,
-            t.phase_shares.optimiser,
-            t.serial_share
-        );
-    }
-    s
 }
 
 #[cfg(test)]
@@ -469,6 +382,7 @@ mod tests {
             phase_shares: shares,
             serial_share: 0.0,
             shapes: Vec::new(),
+            steal: vec![None; 3],
         }
     }
 
@@ -483,6 +397,19 @@ mod tests {
         let faster = timing(vec![1.0, 1.0, 0.5], vec![1.0; 3]);
         assert_eq!(t.speedup_to(&faster), 4.0);
         assert_eq!(t.median / faster.median, 2.0);
+    }
+
+    #[test]
+    fn the_quiet_speedup_keeps_only_rounds_known_to_be_quiet() {
+        let mut one = timing(vec![2.0, 2.0, 2.0, 2.0], vec![1.0; 4]);
+        one.steal = vec![Some(0.0), Some(0.3), None, Some(0.01)];
+        // Per round 2/1, 2/2, 2/1.6, 2/1.25: under 2% are rounds 0 and 3
+        // (1.8 being the median of 2 and 1.6), under 50% rounds 0, 1 and 3.
+        let two = timing(vec![1.0, 2.0, 1.6, 1.25], vec![1.0; 4]);
+        assert_eq!(one.quiet_speedup_to(&two, 0.02), Some((1.8, 2)));
+        assert_eq!(one.quiet_speedup_to(&two, 0.5), Some((1.6, 3)));
+        one.steal = vec![None; 4];
+        assert_eq!(one.quiet_speedup_to(&two, 0.02), None);
     }
 
     #[test]

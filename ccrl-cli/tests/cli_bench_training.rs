@@ -1,6 +1,6 @@
 //! End-to-end: `ccrl-cli bench --training` on the tiny experiment writes its
-//! tables with a product count that matches the networks' shapes, and
-//! refuses what it cannot time.
+//! tables and its rounds, with a product count that matches the networks'
+//! shapes, and refuses what it cannot time.
 
 mod common;
 
@@ -47,8 +47,14 @@ fn times_iterations_and_counts_their_products() {
         assert!(elementwise > 0.0 && products > 0.0, "{row:?}");
         assert!(products + elementwise <= actor + critic + 0.02, "{row:?}");
     }
+    // Every timed round of every variant, with positive times.
+    let rounds = std::fs::read_to_string(out.join("training_rounds.csv")).unwrap();
+    let rounds: Vec<Vec<&str>> = rounds.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    assert_eq!(rounds.len(), 2 * 4, "{rounds:?}");
+    assert!(rounds.iter().all(|r| r.len() == 6 && r[3].parse::<f64>().unwrap() > 0.0), "{rounds:?}");
     let md = std::fs::read_to_string(out.join("training_time.md")).unwrap();
     assert!(md.contains("| f32 | 2 |"), "{md}");
+    assert!(md.contains("Steal time"), "{md}");
     // The one-thread iterations' products by shape: the tiny actor's
     // hidden layer forward (a 64-row chunk times 16 x 16) is among them.
     assert!(md.contains("by shape") && md.contains("| 64 x 16 x 16 | "), "{md}");

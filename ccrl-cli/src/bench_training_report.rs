@@ -1,0 +1,219 @@
+//! The files `bench --training` writes: `training_time.md` (the tables a
+//! reader looks at), `training_time.csv` (one row per variant) and
+//! `training_rounds.csv` (every timed round of every variant, with the
+//! host's steal time, so that any figure can be recomputed).
+
+use crate::bench_training::{median, IterationTiming, TrainingBenchPlan};
+use crate::config::ExperimentConfig;
+use ccrl_core::scalar::Precision;
+use std::fmt::Write as _;
+
+/// The host's share of the machine's processor time under which a round
+/// counts as quiet: on two processors, 2% of the machine is 4% of one.
+pub const QUIET_STEAL: f64 = 0.02;
+
+fn precision_name(p: Precision) -> &'static str {
+    match p {
+        Precision::F32 => "f32",
+        Precision::F64 => "f64",
+    }
+}
+
+/// `training_time.md`: the variants' medians against their floors, where
+/// the time went, the products by shape, the host's steal time and the
+/// speed-up from one to two threads.
+pub(crate) fn markdown(config: &ExperimentConfig, plan: &TrainingBenchPlan, timings: &[IterationTiming]) -> String {
+    let mut md = format!(
+        "# One training iteration of {}\n\nMedian over {} iterations per variant (after {} untimed), the variants taking turns (in reverse order every other round). Floor: the iteration's own products (counted on one metered iteration) timed alone on one thread, divided by the threads, again after every timed iteration; × floor is the median of each round's ratio.\n\n| actor passes | threads | median (s) | min–max (s) | GFLOP | floor (s) | × floor | product rate (GFLOP/s per thread) |\n|---|---|---|---|---|---|---|---|\n",
+        config.name, plan.iterations, plan.warmup
+    );
+    for t in timings {
+        let (lo, hi) = t.seconds.iter().fold((f64::INFINITY, 0.0f64), |(l, h), &s| (l.min(s), h.max(s)));
+        let _ = writeln!(
+            md,
+            "| {} | {} | {:.4} | {lo:.4}–{hi:.4} | {:.2} | {:.4} | {:.2} | {:.1} |",
+            precision_name(t.precision),
+            t.threads,
+            t.median,
+            t.flops / 1e9,
+            t.floor,
+            t.floor_multiple(),
+            t.product_rate()
+        );
+    }
+    steal_paragraph(&mut md, timings);
+    md.push_str("\nWhere the metered iteration spent its time: shares of thread time (wall time times threads); the products and the element-wise passes lie inside the actor's passes and the critic; serial is the share of wall time outside the parallel regions.\n\n| actor passes | threads | products | element-wise passes | actor passes | critic | plant, Jacobians, adjoint step | optimisers | serial |\n|---|---|---|---|---|---|---|---|---|\n");
+    for t in timings {
+        let (p, pct) = (&t.phase_shares, |x: f64| format!("{:.0}%", 100.0 * x));
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            precision_name(t.precision),
+            t.threads,
+            pct(t.product_share),
+            pct(p.elementwise),
+            pct(p.actor),
+            pct(p.critic),
+            pct(p.plant),
+            pct(p.optimiser),
+            pct(t.serial_share)
+        );
+    }
+    for t in timings.iter().filter(|t| t.threads == 1) {
+        shape_table(&mut md, t);
+    }
+    for p in &plan.precisions {
+        let of = |n| timings.iter().find(|t| t.precision == *p && t.threads == n);
+        if let (Some(one), Some(two)) = (of(1), of(2)) {
+            let quiet = match one.quiet_speedup_to(two, QUIET_STEAL) {
+                Some((x, n)) => {
+                    format!("; {x:.2}x over the {n} rounds in which the host took at most {:.0}%", 100.0 * QUIET_STEAL)
+                }
+                None => String::new(),
+            };
+            let _ = writeln!(
+                md,
+                "\n{}: 1 to 2 threads, {:.2}x faster (median of each round's ratio){quiet}.",
+                precision_name(*p),
+                one.speedup_to(two)
+            );
+        }
+    }
+    md
+}
+
+/// The one-thread metered iteration's products by shape: where the
+/// products run slower than alone.
+fn shape_table(md: &mut String, t: &IterationTiming) {
+    let _ = write!(
+        md,
+        "\nProducts of the metered {} iteration on one thread, by shape (`dst rows x inner x cols`; `T` marks an operand read transposed, `+=` a product added to its destination):\n\n| shape | calls | GFLOP | inside (s) | alone (s) | inside / alone |\n|---|---|---|---|---|---|\n",
+        precision_name(t.precision)
+    );
+    for s in &t.shapes {
+        let sh = &s.shape;
+        let mark = |transposed: bool| if transposed { "T" } else { "" };
+        let _ = writeln!(
+            md,
+            "| {} x {}{} x {}{}{} | {} | {:.2} | {:.4} | {:.4} | {:.2} |",
+            sh.rows,
+            sh.inner,
+            mark(sh.lhs_transposed),
+            sh.cols,
+            mark(sh.rhs_transposed),
+            if sh.accumulate { " +=" } else { "" },
+            s.calls,
+            sh.flops() * s.calls as f64 / 1e9,
+            s.inside,
+            s.alone,
+            s.inside / s.alone
+        );
+    }
+}
+
+/// `training_time.csv`: one row per variant.
+pub(crate) fn csv(timings: &[IterationTiming]) -> String {
+    let mut s = String::from(
+        "precision,threads,median_seconds,flops,floor_seconds,floor_multiple,product_share,elementwise_share,actor_share,critic_share,plant_share,optimiser_share,serial_share\n",
+    );
+    for t in timings {
+        let _ = writeln!(
+            s,
+            "{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            precision_name(t.precision),
+            t.threads,
+            t.median,
+            t.flops,
+            t.floor,
+            t.floor_multiple(),
+            t.product_share,
+            t.phase_shares.elementwise,
+            t.phase_shares.actor,
+            t.phase_shares.critic,
+            t.phase_shares.plant,
+            t.phase_shares.optimiser,
+            t.serial_share
+        );
+    }
+    s
+}
+
+/// How much of the machine's processor time the host took over the
+/// rounds, or that the system does not say.
+fn steal_paragraph(md: &mut String, timings: &[IterationTiming]) {
+    let Some(first) = timings.first() else { return };
+    let known: Vec<f64> = first.steal.iter().flatten().copied().collect();
+    if known.is_empty() {
+        md.push_str(
+            "\nSteal time (the host's share of the machine's processor time) is not reported on this system.\n",
+        );
+        return;
+    }
+    let (max, quiet) =
+        (known.iter().fold(0.0f64, |m, &s| m.max(s)), known.iter().filter(|&&s| s <= QUIET_STEAL).count());
+    let _ = writeln!(
+        md,
+        "\nSteal time: the host took {:.1}% of the machine's processor time in the median round, at most {:.1}%; {quiet} of {} rounds took at most {:.0}% (every round's figure is in `training_rounds.csv`).",
+        100.0 * median(&known),
+        100.0 * max,
+        known.len(),
+        100.0 * QUIET_STEAL
+    );
+}
+
+/// `training_rounds.csv`: every timed round of every variant, its floor
+/// and the round's steal share (empty where not reported).
+pub(crate) fn rounds_csv(timings: &[IterationTiming]) -> String {
+    let mut s = String::from("round,precision,threads,seconds,floor_seconds,steal_share\n");
+    for t in timings {
+        for (round, (seconds, floor)) in t.seconds.iter().zip(&t.floors).enumerate() {
+            let steal = t.steal.get(round).copied().flatten().map(|x| x.to_string()).unwrap_or_default();
+            let _ = writeln!(s, "{round},{},{},{seconds},{floor},{steal}", precision_name(t.precision), t.threads);
+        }
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bench_training::PhaseShares;
+
+    fn timing(threads: usize, seconds: Vec<f64>, steal: Vec<Option<f64>>) -> IterationTiming {
+        let shares = PhaseShares { actor: 0.0, critic: 0.0, elementwise: 0.0, plant: 0.0, optimiser: 0.0 };
+        IterationTiming {
+            precision: Precision::F32,
+            threads,
+            median: median(&seconds),
+            floor: 1.0,
+            floors: vec![0.5; seconds.len()],
+            seconds,
+            flops: 1.0,
+            product_share: 0.0,
+            phase_shares: shares,
+            serial_share: 0.0,
+            shapes: Vec::new(),
+            steal,
+        }
+    }
+
+    #[test]
+    fn every_round_of_every_variant_gets_a_row_with_its_rounds_steal() {
+        let steal = vec![Some(0.25), None];
+        let csv = rounds_csv(&[timing(1, vec![2.0, 3.0], steal.clone()), timing(2, vec![1.0, 1.5], steal)]);
+        let rows: Vec<&str> = csv.lines().collect();
+        assert_eq!(rows[0], "round,precision,threads,seconds,floor_seconds,steal_share");
+        assert_eq!(&rows[1..], ["0,f32,1,2,0.5,0.25", "1,f32,1,3,0.5,", "0,f32,2,1,0.5,0.25", "1,f32,2,1.5,0.5,"]);
+    }
+
+    #[test]
+    fn the_steal_paragraph_counts_the_quiet_rounds_or_says_none_was_reported() {
+        let mut md = String::new();
+        steal_paragraph(&mut md, &[timing(1, vec![1.0; 3], vec![Some(0.01), Some(0.1), Some(0.0)])]);
+        assert!(md.contains("1.0% of the machine's processor time in the median round, at most 10.0%"), "{md}");
+        assert!(md.contains("2 of 3 rounds took at most 2%"), "{md}");
+        let mut none = String::new();
+        steal_paragraph(&mut none, &[timing(1, vec![1.0; 2], vec![None; 2])]);
+        assert!(none.contains("not reported"), "{none}");
+    }
+}
