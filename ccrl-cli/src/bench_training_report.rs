@@ -62,23 +62,7 @@ pub(crate) fn markdown(config: &ExperimentConfig, plan: &TrainingBenchPlan, timi
     for t in timings.iter().filter(|t| t.threads == 1) {
         shape_table(&mut md, t);
     }
-    for p in &plan.precisions {
-        let of = |n| timings.iter().find(|t| t.precision == *p && t.threads == n);
-        if let (Some(one), Some(two)) = (of(1), of(2)) {
-            let quiet = match one.quiet_speedup_to(two, QUIET_STEAL) {
-                Some((x, n)) => {
-                    format!("; {x:.2}x over the {n} rounds in which the host took at most {:.0}%", 100.0 * QUIET_STEAL)
-                }
-                None => String::new(),
-            };
-            let _ = writeln!(
-                md,
-                "\n{}: 1 to 2 threads, {:.2}x faster (median of each round's ratio){quiet}.",
-                precision_name(*p),
-                one.speedup_to(two)
-            );
-        }
-    }
+    speedup_lines(&mut md, plan, timings);
     md
 }
 
@@ -136,6 +120,32 @@ pub(crate) fn csv(timings: &[IterationTiming]) -> String {
         );
     }
     s
+}
+
+/// From one to two threads, per number type: over every round, and over
+/// the quiet rounds alone.
+fn speedup_lines(md: &mut String, plan: &TrainingBenchPlan, timings: &[IterationTiming]) {
+    for p in &plan.precisions {
+        let of = |n| timings.iter().find(|t| t.precision == *p && t.threads == n);
+        if let (Some(one), Some(two)) = (of(1), of(2)) {
+            let quiet = match one.quiet_speedup_to(two, QUIET_STEAL) {
+                Some((x, n)) => {
+                    let rounds = if n == 1 { "round" } else { "rounds" };
+                    format!(
+                        "; {x:.2}x over the {n} {rounds} in which the host took at most {:.0}%",
+                        100.0 * QUIET_STEAL
+                    )
+                }
+                None => String::new(),
+            };
+            let _ = writeln!(
+                md,
+                "\n{}: 1 to 2 threads, {:.2}x faster (median of each round's ratio){quiet}.",
+                precision_name(*p),
+                one.speedup_to(two)
+            );
+        }
+    }
 }
 
 /// How much of the machine's processor time the host took over the
