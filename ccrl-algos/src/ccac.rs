@@ -402,6 +402,13 @@ impl<'a, S: System> Ccac<'a, S> {
         }
     }
 
+    /// About the bytes of the rollout's workspaces when every chunk's is
+    /// kept (the stored form): what an iteration writes on its way forward
+    /// and reads back on its way in reverse.
+    pub fn workspace_bytes(&self) -> f64 {
+        self.rollout.workspace_bytes(&self.actor, &self.critic)
+    }
+
     /// The current critic.
     pub fn critic(&self) -> &Critic {
         &self.critic

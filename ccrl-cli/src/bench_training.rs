@@ -24,11 +24,15 @@
 //! ratio of two medians taken apart would move with the drift. Each round
 //! also records how much of the machine's processor time the host took
 //! ([`crate::host_steal`]): the one-to-two-thread speed-up is given again
-//! over the quiet rounds alone.
+//! over the quiet rounds alone. And each round times, on each variant's
+//! threads, the trip its stored workspaces make to memory and back
+//! ([`crate::memory_trip`]): the floor counts only arithmetic, while the
+//! stored form also moves a few hundred megabytes each iteration.
 
 use crate::bench_training_report::{csv, markdown, rounds_csv};
 use crate::config::{AlgorithmConfig, ExperimentConfig};
 use crate::host_steal::CpuTimes;
+use crate::memory_trip::MemoryTrip;
 use crate::run::InputError;
 use anyhow::{Context, Result};
 use ccrl_algos::method::Method;
@@ -90,6 +94,12 @@ pub struct IterationTiming {
     pub floors: Vec<f64>,
     /// Median of `floors`.
     pub floor: f64,
+    /// About the bytes of the stored workspaces: what an iteration sends
+    /// to memory and reads back.
+    pub workspace_bytes: f64,
+    /// Seconds that trip to memory and back takes alone on this variant's
+    /// threads ([`MemoryTrip`]), timed after each timed iteration.
+    pub trips: Vec<f64>,
     /// Share of the metered iteration's thread time spent in products.
     pub product_share: f64,
     /// Shares of the metered iteration's thread time in the actor's passes,
@@ -197,6 +207,14 @@ impl IterationTiming {
         (!ratios.is_empty()).then(|| (median(&ratios), ratios.len()))
     }
 
+    /// The median over rounds of each iteration's time as a multiple of
+    /// its floor and its trip to memory together.
+    pub fn floor_and_trip_multiple(&self) -> f64 {
+        let ratios: Vec<f64> =
+            self.seconds.iter().zip(self.floors.iter().zip(&self.trips)).map(|(s, (f, m))| s / (f + m)).collect();
+        median(&ratios)
+    }
+
     /// The isolated products' rate, GFLOP/s per thread.
     pub fn product_rate(&self) -> f64 {
         self.flops / (self.floor * self.threads as f64) / 1e9
@@ -251,6 +269,8 @@ pub(crate) fn bench_training_on<S: Plant>(
         let trainer = checked.trainer(system, &config.initial, config.seed, None).map_err(|e| InputError(e.into()))?;
         runs.push((pool, trainer));
     }
+    let bytes: Vec<f64> = runs.iter().map(|(_, trainer)| trainer.workspace_bytes()).collect();
+    let mut trip = MemoryTrip::new(bytes.iter().fold(0.0, |a: f64, &b| a.max(b)))?;
     for round in 0..plan.warmup {
         for (pool, trainer) in runs.iter_mut() {
             pool.install(|| trainer.next_iter())?;
@@ -264,6 +284,7 @@ pub(crate) fn bench_training_on<S: Plant>(
         .collect::<Result<_>>()?;
     let mut seconds = vec![Vec::with_capacity(plan.iterations); runs.len()];
     let mut floors = vec![Vec::with_capacity(plan.iterations); runs.len()];
+    let mut trips = vec![Vec::with_capacity(plan.iterations); runs.len()];
     let mut steal = Vec::with_capacity(plan.iterations);
     let mut latest_alone: BTreeMap<bool, BTreeMap<ProductShape, f64>> = BTreeMap::new();
     for round in 0..plan.iterations {
@@ -272,6 +293,7 @@ pub(crate) fn bench_training_on<S: Plant>(
         // shapes are timed once per round; the last round's times are kept
         // for the per-shape table.
         latest_alone.clear();
+        let mut round_trips: BTreeMap<(bool, usize), f64> = BTreeMap::new();
         for k in round_order(runs.len(), round) {
             let (pool, trainer) = &mut runs[k];
             let start = Instant::now();
@@ -281,6 +303,8 @@ pub(crate) fn bench_training_on<S: Plant>(
             let single = variants[k].0 == Precision::F32;
             let alone = latest_alone.entry(single).or_default();
             floors[k].push(floor_seconds(tally, alone) / variants[k].1 as f64);
+            let trip_seconds = *round_trips.entry((single, variants[k].1)).or_insert_with(|| trip.time(bytes[k], pool));
+            trips[k].push(trip_seconds);
         }
         steal.push(round_start.zip(CpuTimes::now()).and_then(|(a, b)| b.steal_share_since(&a)));
         eprintln!("round {} of {}", round + 1, plan.iterations);
@@ -288,8 +312,8 @@ pub(crate) fn bench_training_on<S: Plant>(
     let timings = variants
         .into_iter()
         .zip(metered)
-        .zip(seconds.into_iter().zip(floors))
-        .map(|(((precision, threads), m), (seconds, floors))| IterationTiming {
+        .zip(seconds.into_iter().zip(floors).zip(trips.into_iter().zip(bytes)))
+        .map(|(((precision, threads), m), ((seconds, floors), (trips, workspace_bytes)))| IterationTiming {
             shapes: ShapeTiming::of(&m.products, &latest_alone[&(precision == Precision::F32)]),
             precision,
             threads,
@@ -298,6 +322,8 @@ pub(crate) fn bench_training_on<S: Plant>(
             flops: m.products.flops(),
             floor: median(&floors),
             floors,
+            workspace_bytes,
+            trips,
             product_share: m.products.seconds / m.thread_seconds,
             phase_shares: PhaseShares::of(&m.phases, m.thread_seconds),
             serial_share: m.serial_share,
@@ -375,8 +401,10 @@ mod tests {
             threads: 1,
             median: median(&seconds),
             floor: median(&floors),
+            trips: vec![0.0; seconds.len()],
             seconds,
             floors,
+            workspace_bytes: 0.0,
             flops: 1.0,
             product_share: 0.0,
             phase_shares: shares,

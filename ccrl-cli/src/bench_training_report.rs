@@ -1,7 +1,8 @@
 //! The files `bench --training` writes: `training_time.md` (the tables a
 //! reader looks at), `training_time.csv` (one row per variant) and
-//! `training_rounds.csv` (every timed round of every variant, with the
-//! host's steal time, so that any figure can be recomputed).
+//! `training_rounds.csv` (every timed round of every variant, with its
+//! floor, its trip to memory and the host's steal time, so that any figure
+//! can be recomputed).
 
 use crate::bench_training::{median, IterationTiming, TrainingBenchPlan};
 use crate::config::ExperimentConfig;
@@ -19,9 +20,9 @@ fn precision_name(p: Precision) -> &'static str {
     }
 }
 
-/// `training_time.md`: the variants' medians against their floors, where
-/// the time went, the products by shape, the host's steal time and the
-/// speed-up from one to two threads.
+/// `training_time.md`: the variants' medians against their floors and
+/// their trips to memory, the host's steal time, where the time went, the
+/// products by shape and the speed-up from one to two threads.
 pub(crate) fn markdown(config: &ExperimentConfig, plan: &TrainingBenchPlan, timings: &[IterationTiming]) -> String {
     let mut md = format!(
         "# One training iteration of {}\n\nMedian over {} iterations per variant (after {} untimed), the variants taking turns (in reverse order every other round). Floor: the iteration's own products (counted on one metered iteration) timed alone on one thread, divided by the threads, again after every timed iteration; × floor is the median of each round's ratio.\n\n| actor passes | threads | median (s) | min–max (s) | GFLOP | floor (s) | × floor | product rate (GFLOP/s per thread) |\n|---|---|---|---|---|---|---|---|\n",
@@ -41,6 +42,7 @@ pub(crate) fn markdown(config: &ExperimentConfig, plan: &TrainingBenchPlan, timi
             t.product_rate()
         );
     }
+    trip_table(&mut md, timings);
     steal_paragraph(&mut md, timings);
     md.push_str("\nWhere the metered iteration spent its time: shares of thread time (wall time times threads); the products and the element-wise passes lie inside the actor's passes and the critic; serial is the share of wall time outside the parallel regions.\n\n| actor passes | threads | products | element-wise passes | actor passes | critic | plant, Jacobians, adjoint step | optimisers | serial |\n|---|---|---|---|---|---|---|---|---|\n");
     for t in timings {
@@ -98,12 +100,12 @@ fn shape_table(md: &mut String, t: &IterationTiming) {
 /// `training_time.csv`: one row per variant.
 pub(crate) fn csv(timings: &[IterationTiming]) -> String {
     let mut s = String::from(
-        "precision,threads,median_seconds,flops,floor_seconds,floor_multiple,product_share,elementwise_share,actor_share,critic_share,plant_share,optimiser_share,serial_share\n",
+        "precision,threads,median_seconds,flops,floor_seconds,floor_multiple,product_share,elementwise_share,actor_share,critic_share,plant_share,optimiser_share,serial_share,workspace_bytes,trip_seconds,floor_and_trip_multiple\n",
     );
     for t in timings {
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             precision_name(t.precision),
             t.threads,
             t.median,
@@ -116,7 +118,10 @@ pub(crate) fn csv(timings: &[IterationTiming]) -> String {
             t.phase_shares.critic,
             t.phase_shares.plant,
             t.phase_shares.optimiser,
-            t.serial_share
+            t.serial_share,
+            t.workspace_bytes,
+            median(&t.trips),
+            t.floor_and_trip_multiple()
         );
     }
     s
@@ -148,6 +153,25 @@ fn speedup_lines(md: &mut String, plan: &TrainingBenchPlan, timings: &[Iteration
     }
 }
 
+/// The stored workspaces' trip to memory and back beside the floor: what
+/// the products' floor leaves out.
+fn trip_table(md: &mut String, timings: &[IterationTiming]) {
+    md.push_str("\nThe trip to memory: the stored workspaces (tapes, trajectories and the method's chunk state), which an iteration writes on its way forward and reads back in reverse, written past the caches and read back alone, on the variant's threads, after every timed iteration; the rate counts the bytes both ways.\n\n| actor passes | threads | workspaces (MB) | trip (s) | rate (GB/s) | floor + trip (s) | × (floor + trip) |\n|---|---|---|---|---|---|---|\n");
+    for t in timings {
+        let trip = median(&t.trips);
+        let _ = writeln!(
+            md,
+            "| {} | {} | {:.0} | {trip:.4} | {:.1} | {:.4} | {:.2} |",
+            precision_name(t.precision),
+            t.threads,
+            t.workspace_bytes / 1e6,
+            2.0 * t.workspace_bytes / trip / 1e9,
+            t.floor + trip,
+            t.floor_and_trip_multiple()
+        );
+    }
+}
+
 /// How much of the machine's processor time the host took over the
 /// rounds, or that the system does not say.
 fn steal_paragraph(md: &mut String, timings: &[IterationTiming]) {
@@ -174,11 +198,12 @@ fn steal_paragraph(md: &mut String, timings: &[IterationTiming]) {
 /// `training_rounds.csv`: every timed round of every variant, its floor
 /// and the round's steal share (empty where not reported).
 pub(crate) fn rounds_csv(timings: &[IterationTiming]) -> String {
-    let mut s = String::from("round,precision,threads,seconds,floor_seconds,steal_share\n");
+    let mut s = String::from("round,precision,threads,seconds,floor_seconds,trip_seconds,steal_share\n");
     for t in timings {
-        for (round, (seconds, floor)) in t.seconds.iter().zip(&t.floors).enumerate() {
+        for (round, ((seconds, floor), trip)) in t.seconds.iter().zip(&t.floors).zip(&t.trips).enumerate() {
             let steal = t.steal.get(round).copied().flatten().map(|x| x.to_string()).unwrap_or_default();
-            let _ = writeln!(s, "{round},{},{},{seconds},{floor},{steal}", precision_name(t.precision), t.threads);
+            let (precision, threads) = (precision_name(t.precision), t.threads);
+            let _ = writeln!(s, "{round},{precision},{threads},{seconds},{floor},{trip},{steal}");
         }
     }
     s
@@ -197,6 +222,8 @@ mod tests {
             median: median(&seconds),
             floor: 1.0,
             floors: vec![0.5; seconds.len()],
+            workspace_bytes: 0.0,
+            trips: vec![0.25; seconds.len()],
             seconds,
             flops: 1.0,
             product_share: 0.0,
@@ -212,8 +239,10 @@ mod tests {
         let steal = vec![Some(0.25), None];
         let csv = rounds_csv(&[timing(1, vec![2.0, 3.0], steal.clone()), timing(2, vec![1.0, 1.5], steal)]);
         let rows: Vec<&str> = csv.lines().collect();
-        assert_eq!(rows[0], "round,precision,threads,seconds,floor_seconds,steal_share");
-        assert_eq!(&rows[1..], ["0,f32,1,2,0.5,0.25", "1,f32,1,3,0.5,", "0,f32,2,1,0.5,0.25", "1,f32,2,1.5,0.5,"]);
+        assert_eq!(rows[0], "round,precision,threads,seconds,floor_seconds,trip_seconds,steal_share");
+        let want =
+            ["0,f32,1,2,0.5,0.25,0.25", "1,f32,1,3,0.5,0.25,", "0,f32,2,1,0.5,0.25,0.25", "1,f32,2,1.5,0.5,0.25,"];
+        assert_eq!(&rows[1..], want);
     }
 
     #[test]

@@ -18,6 +18,7 @@ pub mod controller;
 pub mod error;
 pub mod files;
 pub mod host_steal;
+pub mod memory_trip;
 pub mod metrics;
 pub mod outcomes;
 pub mod paired;

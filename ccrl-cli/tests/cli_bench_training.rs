@@ -40,6 +40,10 @@ fn times_iterations_and_counts_their_products() {
         let actor = tiny_actor_flops();
         assert!(flops > actor && flops < 2.0 * actor, "{flops} against the actor's {actor}");
         assert!(median > 0.0 && floor > 0.0, "{row:?}");
+        // The stored workspaces hold at least the actor's hidden layers of
+        // every trajectory and step, and their trip takes time.
+        let (bytes, trip) = (num(13), num(14));
+        assert!(bytes > 256.0 * 20.0 * 16.0 * 4.0 && trip > 0.0, "{row:?}");
         // The products and the element-wise passes are disjoint parts of
         // the networks' passes (actor and critic): each is a real share,
         // and together they fit inside the passes, up to the timers' grain.
@@ -51,10 +55,11 @@ fn times_iterations_and_counts_their_products() {
     let rounds = std::fs::read_to_string(out.join("training_rounds.csv")).unwrap();
     let rounds: Vec<Vec<&str>> = rounds.lines().skip(1).map(|l| l.split(',').collect()).collect();
     assert_eq!(rounds.len(), 2 * 4, "{rounds:?}");
-    assert!(rounds.iter().all(|r| r.len() == 6 && r[3].parse::<f64>().unwrap() > 0.0), "{rounds:?}");
+    let positive = |r: &[&str], i: usize| r[i].parse::<f64>().unwrap() > 0.0;
+    assert!(rounds.iter().all(|r| r.len() == 7 && positive(r, 3) && positive(r, 5)), "{rounds:?}");
     let md = std::fs::read_to_string(out.join("training_time.md")).unwrap();
     assert!(md.contains("| f32 | 2 |"), "{md}");
-    assert!(md.contains("Steal time"), "{md}");
+    assert!(md.contains("Steal time") && md.contains("The trip to memory"), "{md}");
     // The one-thread iterations' products by shape: the tiny actor's
     // hidden layer forward (a 64-row chunk times 16 x 16) is among them.
     assert!(md.contains("by shape") && md.contains("| 64 x 16 x 16 | "), "{md}");
