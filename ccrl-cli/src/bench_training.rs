@@ -258,72 +258,49 @@ pub(crate) fn bench_training_on<S: Plant>(
     let AlgorithmConfig::Ccac(method) = &config.algorithm else {
         anyhow::bail!("bench --training needs a CCAC experiment");
     };
-    let variants: Vec<(Precision, usize)> =
-        plan.precisions.iter().flat_map(|&p| plan.threads.iter().map(move |&t| (p, t))).collect();
-    let mut runs = Vec::with_capacity(variants.len());
-    for &(precision, threads) in &variants {
+    let mut variants = Vec::with_capacity(plan.precisions.len() * plan.threads.len());
+    for (&precision, &threads) in plan.precisions.iter().flat_map(|p| plan.threads.iter().map(move |t| (p, t))) {
         let mut c = method.config().clone();
         c.precision = precision;
         let checked = CcacMethod::check(c, "algorithm").map_err(|e| InputError(e.into()))?;
         let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
         let trainer = checked.trainer(system, &config.initial, config.seed, None).map_err(|e| InputError(e.into()))?;
-        runs.push((pool, trainer));
+        let bytes = trainer.workspace_bytes();
+        variants.push(Variant {
+            precision,
+            threads,
+            pool,
+            trainer,
+            bytes,
+            seconds: vec![],
+            floors: vec![],
+            trips: vec![],
+        });
     }
-    let bytes: Vec<f64> = runs.iter().map(|(_, trainer)| trainer.workspace_bytes()).collect();
-    let mut trip = MemoryTrip::new(bytes.iter().fold(0.0, |a: f64, &b| a.max(b)))?;
+    let mut trip = MemoryTrip::new(variants.iter().fold(0.0, |a: f64, v| a.max(v.bytes)))?;
     for round in 0..plan.warmup {
-        for (pool, trainer) in runs.iter_mut() {
-            pool.install(|| trainer.next_iter())?;
+        for v in variants.iter_mut() {
+            v.pool.install(|| v.trainer.next_iter())?;
         }
         eprintln!("untimed round {} of {}", round + 1, plan.warmup);
     }
-    let metered: Vec<Metered> = runs
-        .iter_mut()
-        .zip(&variants)
-        .map(|((pool, trainer), &(_, threads))| Metered::iteration(pool, trainer, threads))
-        .collect::<Result<_>>()?;
-    let mut seconds = vec![Vec::with_capacity(plan.iterations); runs.len()];
-    let mut floors = vec![Vec::with_capacity(plan.iterations); runs.len()];
-    let mut trips = vec![Vec::with_capacity(plan.iterations); runs.len()];
-    let mut steal = Vec::with_capacity(plan.iterations);
-    let mut latest_alone: BTreeMap<bool, BTreeMap<ProductShape, f64>> = BTreeMap::new();
-    for round in 0..plan.iterations {
-        let round_start = CpuTimes::now();
-        // Variants of one number type have the same products: their
-        // shapes are timed once per round; the last round's times are kept
-        // for the per-shape table.
-        latest_alone.clear();
-        let mut round_trips: BTreeMap<(bool, usize), f64> = BTreeMap::new();
-        for k in round_order(runs.len(), round) {
-            let (pool, trainer) = &mut runs[k];
-            let start = Instant::now();
-            pool.install(|| trainer.next_iter())?;
-            seconds[k].push(start.elapsed().as_secs_f64());
-            let tally = &metered[k].products;
-            let single = variants[k].0 == Precision::F32;
-            let alone = latest_alone.entry(single).or_default();
-            floors[k].push(floor_seconds(tally, alone) / variants[k].1 as f64);
-            let trip_seconds = *round_trips.entry((single, variants[k].1)).or_insert_with(|| trip.time(bytes[k], pool));
-            trips[k].push(trip_seconds);
-        }
-        steal.push(round_start.zip(CpuTimes::now()).and_then(|(a, b)| b.steal_share_since(&a)));
-        eprintln!("round {} of {}", round + 1, plan.iterations);
-    }
+    let metered: Vec<Metered> =
+        variants.iter_mut().map(|v| Metered::iteration(&v.pool, &mut v.trainer, v.threads)).collect::<Result<_>>()?;
+    let (steal, latest_alone) = timed_rounds(&mut variants, &metered, plan.iterations, &mut trip)?;
     let timings = variants
         .into_iter()
         .zip(metered)
-        .zip(seconds.into_iter().zip(floors).zip(trips.into_iter().zip(bytes)))
-        .map(|(((precision, threads), m), ((seconds, floors), (trips, workspace_bytes)))| IterationTiming {
-            shapes: ShapeTiming::of(&m.products, &latest_alone[&(precision == Precision::F32)]),
-            precision,
-            threads,
-            median: median(&seconds),
-            seconds,
+        .map(|(v, m)| IterationTiming {
+            shapes: ShapeTiming::of(&m.products, &latest_alone[&(v.precision == Precision::F32)]),
+            precision: v.precision,
+            threads: v.threads,
+            median: median(&v.seconds),
+            seconds: v.seconds,
             flops: m.products.flops(),
-            floor: median(&floors),
-            floors,
-            workspace_bytes,
-            trips,
+            floor: median(&v.floors),
+            floors: v.floors,
+            workspace_bytes: v.bytes,
+            trips: v.trips,
             product_share: m.products.seconds / m.thread_seconds,
             phase_shares: PhaseShares::of(&m.phases, m.thread_seconds),
             serial_share: m.serial_share,
@@ -331,6 +308,58 @@ pub(crate) fn bench_training_on<S: Plant>(
         })
         .collect();
     Ok(timings)
+}
+
+/// Seconds of one product alone, by shape, for each number type (`true`
+/// for f32).
+type AloneTimes = BTreeMap<bool, BTreeMap<ProductShape, f64>>;
+
+/// One variant's pool and trainer, its stored workspaces' bytes, and what
+/// the timed rounds measured of it.
+struct Variant<T> {
+    precision: Precision,
+    threads: usize,
+    pool: rayon::ThreadPool,
+    trainer: T,
+    bytes: f64,
+    seconds: Vec<f64>,
+    floors: Vec<f64>,
+    trips: Vec<f64>,
+}
+
+/// Runs `iterations` timed rounds: each variant's iteration, its floor
+/// (from its metered products) and its trip to memory. Returns each
+/// round's steal share and the last round's times of one product alone.
+fn timed_rounds<T: Trainer + Send>(
+    variants: &mut [Variant<T>],
+    metered: &[Metered],
+    iterations: usize,
+    trip: &mut MemoryTrip,
+) -> Result<(Vec<Option<f64>>, AloneTimes)> {
+    let mut steal = Vec::with_capacity(iterations);
+    let mut latest_alone = AloneTimes::new();
+    for round in 0..iterations {
+        let round_start = CpuTimes::now();
+        // Variants of one number type have the same products: their
+        // shapes are timed once per round (and their trip once per thread
+        // count); the last round's times are kept for the per-shape table.
+        latest_alone.clear();
+        let mut round_trips: BTreeMap<(bool, usize), f64> = BTreeMap::new();
+        for k in round_order(variants.len(), round) {
+            let v = &mut variants[k];
+            let start = Instant::now();
+            v.pool.install(|| v.trainer.next_iter())?;
+            v.seconds.push(start.elapsed().as_secs_f64());
+            let single = v.precision == Precision::F32;
+            let alone = latest_alone.entry(single).or_default();
+            v.floors.push(floor_seconds(&metered[k].products, alone) / v.threads as f64);
+            let trip_seconds = *round_trips.entry((single, v.threads)).or_insert_with(|| trip.time(v.bytes, &v.pool));
+            v.trips.push(trip_seconds);
+        }
+        steal.push(round_start.zip(CpuTimes::now()).and_then(|(a, b)| b.steal_share_since(&a)));
+        eprintln!("round {} of {}", round + 1, iterations);
+    }
+    Ok((steal, latest_alone))
 }
 
 /// One iteration run with the meters on.
