@@ -221,6 +221,37 @@ impl IterationTiming {
     }
 }
 
+#[cfg(test)]
+impl IterationTiming {
+    /// An f32 variant's timing of the given rounds, with nothing else
+    /// measured: what the report's and the ratios' tests need.
+    pub(crate) fn of_rounds(
+        threads: usize,
+        seconds: Vec<f64>,
+        floors: Vec<f64>,
+        trips: Vec<f64>,
+        steal: Vec<Option<f64>>,
+    ) -> Self {
+        let shares = PhaseShares { actor: 0.0, critic: 0.0, elementwise: 0.0, plant: 0.0, optimiser: 0.0 };
+        Self {
+            precision: Precision::F32,
+            threads,
+            median: median(&seconds),
+            floor: median(&floors),
+            seconds,
+            floors,
+            workspace_bytes: 0.0,
+            trips,
+            flops: 1.0,
+            product_share: 0.0,
+            phase_shares: shares,
+            serial_share: 0.0,
+            shapes: Vec::new(),
+            steal,
+        }
+    }
+}
+
 /// `ccrl-cli bench --training EXPERIMENT [--out DIR]`: measures and writes
 /// `training_time.md`, `training_time.csv` and `training_rounds.csv`
 /// [default: `results/<name>/`].
@@ -424,23 +455,8 @@ mod tests {
     use super::*;
 
     fn timing(seconds: Vec<f64>, floors: Vec<f64>) -> IterationTiming {
-        let shares = PhaseShares { actor: 0.0, critic: 0.0, elementwise: 0.0, plant: 0.0, optimiser: 0.0 };
-        IterationTiming {
-            precision: Precision::F32,
-            threads: 1,
-            median: median(&seconds),
-            floor: median(&floors),
-            trips: vec![0.0; seconds.len()],
-            seconds,
-            floors,
-            workspace_bytes: 0.0,
-            flops: 1.0,
-            product_share: 0.0,
-            phase_shares: shares,
-            serial_share: 0.0,
-            shapes: Vec::new(),
-            steal: vec![None; 3],
-        }
+        let rounds = seconds.len();
+        IterationTiming::of_rounds(1, seconds, floors, vec![0.0; rounds], vec![None; rounds])
     }
 
     #[test]

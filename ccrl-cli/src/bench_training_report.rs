@@ -212,26 +212,10 @@ pub(crate) fn rounds_csv(timings: &[IterationTiming]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::bench_training::PhaseShares;
 
     fn timing(threads: usize, seconds: Vec<f64>, steal: Vec<Option<f64>>) -> IterationTiming {
-        let shares = PhaseShares { actor: 0.0, critic: 0.0, elementwise: 0.0, plant: 0.0, optimiser: 0.0 };
-        IterationTiming {
-            precision: Precision::F32,
-            threads,
-            median: median(&seconds),
-            floor: 1.0,
-            floors: vec![0.5; seconds.len()],
-            workspace_bytes: 0.0,
-            trips: vec![0.25; seconds.len()],
-            seconds,
-            flops: 1.0,
-            product_share: 0.0,
-            phase_shares: shares,
-            serial_share: 0.0,
-            shapes: Vec::new(),
-            steal,
-        }
+        let rounds = seconds.len();
+        IterationTiming::of_rounds(threads, seconds, vec![0.5; rounds], vec![0.25; rounds], steal)
     }
 
     #[test]

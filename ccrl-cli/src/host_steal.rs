@@ -8,8 +8,6 @@
 //! that reports how much the host took in each round lets its reader keep
 //! the quiet rounds apart from the disturbed ones instead of guessing.
 
-use std::path::Path;
-
 /// The machine's processor time so far, summed over its processors, in
 /// the kernel's clock ticks.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -24,12 +22,7 @@ impl CpuTimes {
     /// The machine's times now; `None` where `/proc/stat` cannot be read
     /// or parsed (not Linux, or a restricted container).
     pub fn now() -> Option<Self> {
-        Self::read(Path::new("/proc/stat"))
-    }
-
-    /// The times in a file laid out like `/proc/stat`.
-    pub fn read(path: &Path) -> Option<Self> {
-        Self::parse(&std::fs::read_to_string(path).ok()?)
+        Self::parse(&std::fs::read_to_string("/proc/stat").ok()?)
     }
 
     /// The times in the aggregate `cpu` line of `/proc/stat`'s text.
