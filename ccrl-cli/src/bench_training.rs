@@ -27,13 +27,18 @@
 //! over the quiet rounds alone. And each round times, on each variant's
 //! threads, the trip its stored workspaces make to memory and back
 //! ([`crate::memory_trip`]): the floor counts only arithmetic, while the
-//! stored form also moves a few hundred megabytes each iteration.
+//! stored form also moves a few hundred megabytes each iteration. Last,
+//! each round times the floor again with all of the variant's threads
+//! doing products at once ([`crate::together_floor`]): the floor above
+//! assumes that two threads do products twice as fast as one, which a
+//! shared host need not allow.
 
 use crate::bench_training_report::{csv, markdown, rounds_csv};
 use crate::config::{AlgorithmConfig, ExperimentConfig};
 use crate::host_steal::CpuTimes;
 use crate::memory_trip::MemoryTrip;
 use crate::run::InputError;
+use crate::together_floor::together_floor_seconds;
 use anyhow::{Context, Result};
 use ccrl_algos::method::Method;
 use ccrl_algos::methods::ccac::CcacMethod;
@@ -94,6 +99,10 @@ pub struct IterationTiming {
     pub floors: Vec<f64>,
     /// Median of `floors`.
     pub floor: f64,
+    /// The floor timed right after each timed iteration with all the
+    /// variant's threads doing products at once, their rates added
+    /// ([`crate::together_floor`]); on one thread, `floors`.
+    pub together_floors: Vec<f64>,
     /// About the bytes of the stored workspaces: what an iteration sends
     /// to memory and reads back.
     pub workspace_bytes: f64,
@@ -215,6 +224,21 @@ impl IterationTiming {
         median(&ratios)
     }
 
+    /// The median over rounds of each iteration's time as a multiple of
+    /// the floor timed with its threads together.
+    pub fn together_floor_multiple(&self) -> f64 {
+        let ratios: Vec<f64> = self.seconds.iter().zip(&self.together_floors).map(|(s, f)| s / f).collect();
+        median(&ratios)
+    }
+
+    /// The median over rounds of this variant's floor with its threads
+    /// together over `faster`'s in the same round: how much faster the
+    /// products alone ran on `faster`'s threads.
+    pub fn products_speedup_to(&self, faster: &IterationTiming) -> f64 {
+        let ratios: Vec<f64> = self.together_floors.iter().zip(&faster.together_floors).map(|(a, b)| a / b).collect();
+        median(&ratios)
+    }
+
     /// The isolated products' rate, GFLOP/s per thread.
     pub fn product_rate(&self) -> f64 {
         self.flops / (self.floor * self.threads as f64) / 1e9
@@ -239,6 +263,7 @@ impl IterationTiming {
             median: median(&seconds),
             floor: median(&floors),
             seconds,
+            together_floors: floors.clone(),
             floors,
             workspace_bytes: 0.0,
             trips,
@@ -305,6 +330,7 @@ pub(crate) fn bench_training_on<S: Plant>(
             bytes,
             seconds: vec![],
             floors: vec![],
+            together: vec![],
             trips: vec![],
         });
     }
@@ -330,6 +356,7 @@ pub(crate) fn bench_training_on<S: Plant>(
             flops: m.products.flops(),
             floor: median(&v.floors),
             floors: v.floors,
+            together_floors: v.together,
             workspace_bytes: v.bytes,
             trips: v.trips,
             product_share: m.products.seconds / m.thread_seconds,
@@ -355,11 +382,13 @@ struct Variant<T> {
     bytes: f64,
     seconds: Vec<f64>,
     floors: Vec<f64>,
+    together: Vec<f64>,
     trips: Vec<f64>,
 }
 
 /// Runs `iterations` timed rounds: each variant's iteration, its floor
-/// (from its metered products) and its trip to memory. Returns each
+/// (from its metered products) alone and with its threads together, and
+/// its trip to memory. Returns each
 /// round's steal share and the last round's times of one product alone.
 fn timed_rounds<T: Trainer + Send>(
     variants: &mut [Variant<T>],
@@ -375,22 +404,50 @@ fn timed_rounds<T: Trainer + Send>(
         // shapes are timed once per round (and their trip once per thread
         // count); the last round's times are kept for the per-shape table.
         latest_alone.clear();
-        let mut round_trips: BTreeMap<(bool, usize), f64> = BTreeMap::new();
+        let mut round_times = RoundTimes::default();
         for k in round_order(variants.len(), round) {
             let v = &mut variants[k];
             let start = Instant::now();
             v.pool.install(|| v.trainer.next_iter())?;
             v.seconds.push(start.elapsed().as_secs_f64());
-            let single = v.precision == Precision::F32;
-            let alone = latest_alone.entry(single).or_default();
-            v.floors.push(floor_seconds(&metered[k].products, alone) / v.threads as f64);
-            let trip_seconds = *round_trips.entry((single, v.threads)).or_insert_with(|| trip.time(v.bytes, &v.pool));
-            v.trips.push(trip_seconds);
+            let alone = latest_alone.entry(v.precision == Precision::F32).or_default();
+            v.time_beside(&metered[k].products, alone, &mut round_times, trip);
         }
         steal.push(round_start.zip(CpuTimes::now()).and_then(|(a, b)| b.steal_share_since(&a)));
         eprintln!("round {} of {}", round + 1, iterations);
     }
     Ok((steal, latest_alone))
+}
+
+/// What a round has timed so far that another variant of the same number
+/// type and thread count reuses, keyed by (f32, threads).
+#[derive(Default)]
+struct RoundTimes {
+    together: BTreeMap<(bool, usize), BTreeMap<ProductShape, f64>>,
+    trips: BTreeMap<(bool, usize), f64>,
+}
+
+impl<T> Variant<T> {
+    /// After this variant's timed iteration: its floor from `products` at
+    /// the times of one product alone in `alone`, the floor with its
+    /// threads together, and its trip to memory.
+    fn time_beside(
+        &mut self,
+        products: &ProductTally,
+        alone: &mut BTreeMap<ProductShape, f64>,
+        round: &mut RoundTimes,
+        trip: &mut MemoryTrip,
+    ) {
+        let key = (self.precision == Precision::F32, self.threads);
+        let floor = floor_seconds(products, alone) / self.threads as f64;
+        self.floors.push(floor);
+        let together = match self.threads {
+            1 => floor,
+            _ => together_floor_seconds(products, &self.pool, round.together.entry(key).or_default()),
+        };
+        self.together.push(together);
+        self.trips.push(*round.trips.entry(key).or_insert_with(|| trip.time(self.bytes, &self.pool)));
+    }
 }
 
 /// One iteration run with the meters on.
@@ -483,6 +540,21 @@ mod tests {
         assert_eq!(one.quiet_speedup_to(&two, 0.5), Some((1.6, 3)));
         one.steal = vec![None; 4];
         assert_eq!(one.quiet_speedup_to(&two, 0.02), None);
+    }
+
+    #[test]
+    fn the_products_speedup_pairs_each_rounds_floors_with_the_threads_together() {
+        // On one thread the floor with the threads together is the floor.
+        let one = timing(vec![2.0; 3], vec![1.0, 1.0, 4.0]);
+        assert_eq!(one.together_floors, one.floors);
+        let mut two = timing(vec![1.0; 3], vec![0.5, 0.5, 2.0]);
+        two.together_floors = vec![1.0, 0.5, 1.0];
+        // Per round 1/1, 1/0.5, 4/1: median 2, while the ratio of the
+        // medians would be 1 / 1.
+        assert_eq!(one.products_speedup_to(&two), 2.0);
+        // Per round 1/1, 1/0.5, 1/1.
+        assert_eq!(two.together_floor_multiple(), 1.0);
+        assert_eq!(two.floor_multiple(), 2.0);
     }
 
     #[test]

@@ -42,6 +42,7 @@ pub(crate) fn markdown(config: &ExperimentConfig, plan: &TrainingBenchPlan, timi
             t.product_rate()
         );
     }
+    together_table(&mut md, timings);
     trip_table(&mut md, timings);
     steal_paragraph(&mut md, timings);
     md.push_str("\nWhere the metered iteration spent its time: shares of thread time (wall time times threads); the products and the element-wise passes lie inside the actor's passes and the critic; serial is the share of wall time outside the parallel regions.\n\n| actor passes | threads | products | element-wise passes | actor passes | critic | plant, Jacobians, adjoint step | optimisers | serial |\n|---|---|---|---|---|---|---|---|---|\n");
@@ -100,12 +101,12 @@ fn shape_table(md: &mut String, t: &IterationTiming) {
 /// `training_time.csv`: one row per variant.
 pub(crate) fn csv(timings: &[IterationTiming]) -> String {
     let mut s = String::from(
-        "precision,threads,median_seconds,flops,floor_seconds,floor_multiple,product_share,elementwise_share,actor_share,critic_share,plant_share,optimiser_share,serial_share,workspace_bytes,trip_seconds,floor_and_trip_multiple\n",
+        "precision,threads,median_seconds,flops,floor_seconds,floor_multiple,product_share,elementwise_share,actor_share,critic_share,plant_share,optimiser_share,serial_share,workspace_bytes,trip_seconds,floor_and_trip_multiple,together_floor_seconds,together_floor_multiple\n",
     );
     for t in timings {
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             precision_name(t.precision),
             t.threads,
             t.median,
@@ -121,7 +122,9 @@ pub(crate) fn csv(timings: &[IterationTiming]) -> String {
             t.serial_share,
             t.workspace_bytes,
             median(&t.trips),
-            t.floor_and_trip_multiple()
+            t.floor_and_trip_multiple(),
+            median(&t.together_floors),
+            t.together_floor_multiple()
         );
     }
     s
@@ -145,11 +148,30 @@ fn speedup_lines(md: &mut String, plan: &TrainingBenchPlan, timings: &[Iteration
             };
             let _ = writeln!(
                 md,
-                "\n{}: 1 to 2 threads, {:.2}x faster (median of each round's ratio){quiet}.",
+                "\n{}: 1 to 2 threads, {:.2}x faster (median of each round's ratio){quiet}; the products alone, timed on both threads together in the same rounds, {:.2}x.",
                 precision_name(*p),
-                one.speedup_to(two)
+                one.speedup_to(two),
+                one.products_speedup_to(two)
             );
         }
+    }
+}
+
+/// The floor with each variant's threads doing products together: what
+/// the processors allowed at the moment, which the floor above assumes.
+fn together_table(md: &mut String, timings: &[IterationTiming]) {
+    md.push_str("\nThe floor with the threads together: every shape of the iteration's products timed on all of the variant's threads at once, the threads' rates added, after every timed iteration (on one thread, the floor above). A host that runs other work on the cores behind the processors slows them without counting as steal time; so do two threads sharing the caches and the memory. The products' own speed-up is the median of each round's ratio to the one-thread floor of the same number type.\n\n| actor passes | threads | floor, threads together (s) | × that floor | products' own speed-up from 1 thread |\n|---|---|---|---|---|\n");
+    for t in timings {
+        let one = timings.iter().find(|o| o.precision == t.precision && o.threads == 1 && t.threads > 1);
+        let speedup = one.map_or("–".to_string(), |o| format!("{:.2}", o.products_speedup_to(t)));
+        let _ = writeln!(
+            md,
+            "| {} | {} | {:.4} | {:.2} | {speedup} |",
+            precision_name(t.precision),
+            t.threads,
+            median(&t.together_floors),
+            t.together_floor_multiple()
+        );
     }
 }
 
@@ -195,15 +217,18 @@ fn steal_paragraph(md: &mut String, timings: &[IterationTiming]) {
     );
 }
 
-/// `training_rounds.csv`: every timed round of every variant, its floor
-/// and the round's steal share (empty where not reported).
+/// `training_rounds.csv`: every timed round of every variant, its floor,
+/// its trip, the round's steal share (empty where not reported) and its
+/// floor with the threads together.
 pub(crate) fn rounds_csv(timings: &[IterationTiming]) -> String {
-    let mut s = String::from("round,precision,threads,seconds,floor_seconds,trip_seconds,steal_share\n");
+    let mut s =
+        String::from("round,precision,threads,seconds,floor_seconds,trip_seconds,steal_share,together_floor_seconds\n");
     for t in timings {
-        for (round, ((seconds, floor), trip)) in t.seconds.iter().zip(&t.floors).zip(&t.trips).enumerate() {
+        let rounds = t.seconds.iter().zip(&t.floors).zip(t.trips.iter().zip(&t.together_floors));
+        for (round, ((seconds, floor), (trip, together))) in rounds.enumerate() {
             let steal = t.steal.get(round).copied().flatten().map(|x| x.to_string()).unwrap_or_default();
             let (precision, threads) = (precision_name(t.precision), t.threads);
-            let _ = writeln!(s, "{round},{precision},{threads},{seconds},{floor},{trip},{steal}");
+            let _ = writeln!(s, "{round},{precision},{threads},{seconds},{floor},{trip},{steal},{together}");
         }
     }
     s
@@ -223,9 +248,16 @@ mod tests {
         let steal = vec![Some(0.25), None];
         let csv = rounds_csv(&[timing(1, vec![2.0, 3.0], steal.clone()), timing(2, vec![1.0, 1.5], steal)]);
         let rows: Vec<&str> = csv.lines().collect();
-        assert_eq!(rows[0], "round,precision,threads,seconds,floor_seconds,trip_seconds,steal_share");
-        let want =
-            ["0,f32,1,2,0.5,0.25,0.25", "1,f32,1,3,0.5,0.25,", "0,f32,2,1,0.5,0.25,0.25", "1,f32,2,1.5,0.5,0.25,"];
+        assert_eq!(
+            rows[0],
+            "round,precision,threads,seconds,floor_seconds,trip_seconds,steal_share,together_floor_seconds"
+        );
+        let want = [
+            "0,f32,1,2,0.5,0.25,0.25,0.5",
+            "1,f32,1,3,0.5,0.25,,0.5",
+            "0,f32,2,1,0.5,0.25,0.25,0.5",
+            "1,f32,2,1.5,0.5,0.25,,0.5",
+        ];
         assert_eq!(&rows[1..], want);
     }
 

@@ -31,5 +31,6 @@ pub mod run_table;
 pub mod slurm;
 pub mod suite;
 pub mod summary;
+pub mod together_floor;
 
 pub use app::App;

@@ -50,16 +50,27 @@ fn times_iterations_and_counts_their_products() {
         let (products, elementwise, actor, critic) = (num(6), num(7), num(8), num(9));
         assert!(elementwise > 0.0 && products > 0.0, "{row:?}");
         assert!(products + elementwise <= actor + critic + 0.02, "{row:?}");
+        // The floor with the threads together is a real time; on one
+        // thread it is the floor itself.
+        let together = num(16);
+        assert!(together > 0.0 && num(17) > 0.0, "{row:?}");
+        if row[1] == "1" {
+            assert_eq!(together, floor, "{row:?}");
+        }
     }
     // Every timed round of every variant, with positive times.
     let rounds = std::fs::read_to_string(out.join("training_rounds.csv")).unwrap();
     let rounds: Vec<Vec<&str>> = rounds.lines().skip(1).map(|l| l.split(',').collect()).collect();
     assert_eq!(rounds.len(), 2 * 4, "{rounds:?}");
     let positive = |r: &[&str], i: usize| r[i].parse::<f64>().unwrap() > 0.0;
-    assert!(rounds.iter().all(|r| r.len() == 7 && positive(r, 3) && positive(r, 5)), "{rounds:?}");
+    assert!(rounds.iter().all(|r| r.len() == 8 && positive(r, 3) && positive(r, 5) && positive(r, 7)), "{rounds:?}");
     let md = std::fs::read_to_string(out.join("training_time.md")).unwrap();
     assert!(md.contains("| f32 | 2 |"), "{md}");
     assert!(md.contains("Steal time") && md.contains("The trip to memory"), "{md}");
+    assert!(
+        md.contains("The floor with the threads together") && md.contains("timed on both threads together"),
+        "{md}"
+    );
     // The one-thread iterations' products by shape: the tiny actor's
     // hidden layer forward (a 64-row chunk times 16 x 16) is among them.
     assert!(md.contains("by shape") && md.contains("| 64 x 16 x 16 | "), "{md}");
