@@ -192,15 +192,13 @@ impl IterationTiming {
     /// The median over rounds of each iteration's time as a multiple of the
     /// floor timed beside it.
     pub fn floor_multiple(&self) -> f64 {
-        let ratios: Vec<f64> = self.seconds.iter().zip(&self.floors).map(|(s, f)| s / f).collect();
-        median(&ratios)
+        median_ratio(&self.seconds, &self.floors)
     }
 
     /// The median over rounds of this variant's time over `faster`'s in
     /// the same round: how many times faster `faster` is.
     pub fn speedup_to(&self, faster: &IterationTiming) -> f64 {
-        let ratios: Vec<f64> = self.seconds.iter().zip(&faster.seconds).map(|(a, b)| a / b).collect();
-        median(&ratios)
+        median_ratio(&self.seconds, &faster.seconds)
     }
 
     /// [`IterationTiming::speedup_to`] over only the rounds in which the
@@ -227,16 +225,14 @@ impl IterationTiming {
     /// The median over rounds of each iteration's time as a multiple of
     /// the floor timed with its threads together.
     pub fn together_floor_multiple(&self) -> f64 {
-        let ratios: Vec<f64> = self.seconds.iter().zip(&self.together_floors).map(|(s, f)| s / f).collect();
-        median(&ratios)
+        median_ratio(&self.seconds, &self.together_floors)
     }
 
     /// The median over rounds of this variant's floor with its threads
     /// together over `faster`'s in the same round: how much faster the
     /// products alone ran on `faster`'s threads.
     pub fn products_speedup_to(&self, faster: &IterationTiming) -> f64 {
-        let ratios: Vec<f64> = self.together_floors.iter().zip(&faster.together_floors).map(|(a, b)| a / b).collect();
-        median(&ratios)
+        median_ratio(&self.together_floors, &faster.together_floors)
     }
 
     /// The isolated products' rate, GFLOP/s per thread.
@@ -494,6 +490,12 @@ fn floor_seconds(tally: &ProductTally, alone: &mut BTreeMap<ProductShape, f64>) 
             per_call * calls as f64
         })
         .sum()
+}
+
+/// The median over rounds of `numerators[i] / denominators[i]`.
+fn median_ratio(numerators: &[f64], denominators: &[f64]) -> f64 {
+    let ratios: Vec<f64> = numerators.iter().zip(denominators).map(|(a, b)| a / b).collect();
+    median(&ratios)
 }
 
 pub(crate) fn median(xs: &[f64]) -> f64 {
