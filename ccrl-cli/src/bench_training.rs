@@ -38,7 +38,7 @@ use crate::config::{AlgorithmConfig, ExperimentConfig};
 use crate::host_steal::CpuTimes;
 use crate::memory_trip::MemoryTrip;
 use crate::run::InputError;
-use crate::together_floor::together_floor_seconds;
+use crate::together_floor::{together_floor_seconds, BATCH_SECONDS};
 use anyhow::{Context, Result};
 use ccrl_algos::method::Method;
 use ccrl_algos::methods::ccac::CcacMethod;
@@ -482,14 +482,7 @@ fn round_order(variants: usize, round: usize) -> Vec<usize> {
 /// Seconds the tallied products take on one thread at the times of one
 /// product alone in `alone`; a shape not there yet is timed now.
 fn floor_seconds(tally: &ProductTally, alone: &mut BTreeMap<ProductShape, f64>) -> f64 {
-    tally
-        .calls
-        .iter()
-        .map(|(shape, &calls)| {
-            let per_call = *alone.entry(*shape).or_insert_with(|| product_meter::time_per_call(shape, 2e-3));
-            per_call * calls as f64
-        })
-        .sum()
+    tally.seconds_at(alone, |shape| product_meter::time_per_call(shape, BATCH_SECONDS))
 }
 
 /// The median over rounds of `numerators[i] / denominators[i]`.

@@ -17,9 +17,9 @@ use ccrl_core::product_meter::{self, ProductShape, ProductTally};
 use std::collections::BTreeMap;
 use std::sync::Barrier;
 
-/// Seconds of one product of each shape timed: the same batch length as
-/// the one-thread floor's.
-const BATCH_SECONDS: f64 = 2e-3;
+/// Seconds of each timed batch of one shape's products, for this floor and
+/// the one-thread floor alike.
+pub(crate) const BATCH_SECONDS: f64 = 2e-3;
 
 /// Seconds the tallied products take on `pool`'s threads at once, each
 /// shape timed on all of them together; a shape not in `per_call` yet is
@@ -30,11 +30,7 @@ pub fn together_floor_seconds(
     pool: &rayon::ThreadPool,
     per_call: &mut BTreeMap<ProductShape, f64>,
 ) -> f64 {
-    tally
-        .calls
-        .iter()
-        .map(|(shape, &calls)| *per_call.entry(*shape).or_insert_with(|| time_together(shape, pool)) * calls as f64)
-        .sum()
+    tally.seconds_at(per_call, |shape| time_together(shape, pool))
 }
 
 /// Seconds per product of `shape` when every thread of `pool` does them at

@@ -67,6 +67,16 @@ impl ProductTally {
     pub fn products(&self) -> u64 {
         self.calls.values().sum()
     }
+
+    /// Seconds the counted products take at the seconds per call kept in
+    /// `per_call`; a shape not kept there yet is timed by `time` and kept.
+    pub fn seconds_at(
+        &self,
+        per_call: &mut BTreeMap<ProductShape, f64>,
+        mut time: impl FnMut(&ProductShape) -> f64,
+    ) -> f64 {
+        self.calls.iter().map(|(shape, &n)| *per_call.entry(*shape).or_insert_with(|| time(shape)) * n as f64).sum()
+    }
 }
 
 static ON: AtomicBool = AtomicBool::new(false);
