@@ -11,6 +11,7 @@
 //! a sweep over memory: the slope and the bias gradient are one.
 
 use crate::activation::Activation;
+use crate::elementwise_x86::relu_gate_and_sum_f32;
 use crate::phase_meter::{self, Phase};
 use crate::scalar::NetScalar;
 
@@ -124,7 +125,9 @@ pub fn scale_by_slope<T: NetScalar>(out: &mut [T], d: &[T], y: &[T], act: Activa
 }
 
 /// [`scale_by_slope`] on the `rows`-row column-major `d`, then each
-/// scaled column's sum added to `sums[j]`, as [`add_column_sums`] does.
+/// scaled column's sum added to `sums[j]`, as [`add_column_sums`] does
+/// (for a ReLU in `f32`, in AVX2 where the processor has it:
+/// the `elementwise_x86` module).
 pub fn scale_by_slope_and_sum<T: NetScalar>(
     out: &mut [T],
     d: &[T],
@@ -133,7 +136,11 @@ pub fn scale_by_slope_and_sum<T: NetScalar>(
     act: Activation,
     sums: &mut [T],
 ) {
-    layer_pass(
+    let _span = phase_meter::span(Phase::Elementwise);
+    if act == Activation::Relu && relu_gate_and_sum_f32(out, (d, y), rows, sums) {
+        return;
+    }
+    wide(
         #[inline(always)]
         || match act {
             Activation::Relu => gate_and_sum_columns(out, (d, y), rows, sums, relu_gate),

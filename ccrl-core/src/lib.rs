@@ -21,6 +21,7 @@ pub mod certify;
 pub mod check;
 pub mod dual_seed;
 pub mod elementwise;
+mod elementwise_x86;
 pub mod error;
 pub mod evaluation;
 pub mod initial;
