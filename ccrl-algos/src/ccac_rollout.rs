@@ -7,7 +7,7 @@ use crate::ccac_objective::{CcacChunk, CcacObjective, CcacTotals, Head, Objectiv
 use ccrl_core::check::{check_directional_derivatives, CheckItem};
 use ccrl_core::initial::InitialDistribution;
 use ccrl_core::policy::{Actor, Critic};
-use ccrl_core::rollout::{Rollout, RolloutSettings, Storage};
+use ccrl_core::rollout::{Rollout, RolloutSettings, SafeCount, Storage};
 use ccrl_core::{Error, Result, System};
 
 /// Which actor gradients a rollout computes.
@@ -71,10 +71,10 @@ impl ActorGradient {
 /// What one rollout measured and computed.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RolloutOutcome {
+    /// Trajectories simulated (`M`).
+    pub trajectories: usize,
     /// Trajectories that stayed safe (`h(s_t) < 0`) for all `t = 1..N`.
     pub safe_count: usize,
-    /// Per trajectory, whether it stayed safe for all N steps.
-    pub safe: Vec<bool>,
     /// Estimate of `J_r`.
     pub reward_objective: f64,
     /// Estimate of `J_c`.
@@ -91,7 +91,7 @@ pub struct RolloutOutcome {
 impl RolloutOutcome {
     /// The estimated joint safe probability `m / M`.
     pub fn safe_probability(&self) -> f64 {
-        self.safe_count as f64 / self.safe.len() as f64
+        self.safe_count as f64 / self.trajectories as f64
     }
 }
 
@@ -115,11 +115,11 @@ impl ForwardSummary {
         self.safe_count as f64 / self.trajectories as f64
     }
 
-    fn of(safe: &[bool], totals: &CcacTotals) -> Self {
-        let total = safe.len() as f64;
+    fn of(safety: SafeCount, totals: &CcacTotals) -> Self {
+        let total = safety.trajectories as f64;
         ForwardSummary {
-            trajectories: safe.len(),
-            safe_count: safe.iter().filter(|s| **s).count(),
+            trajectories: safety.trajectories,
+            safe_count: safety.safe,
             reward_objective: totals.reward_sum / total,
             constraint_objective: totals.cost_sum / total,
         }
@@ -203,19 +203,19 @@ impl<'a, S: System> CcacRollout<'a, S> {
         Error::check_dim("critic output", 1, critic.net.output_dim())?;
         let objective = CcacObjective::new(&self.objective, self.engine.settings(), critic);
         let mut request = GradientRequest::None;
-        let run = self.engine.run(actor, &objective, seed, iteration, |safe, totals| {
-            request = decide(&ForwardSummary::of(safe, totals));
+        let run = self.engine.run(actor, &objective, seed, iteration, |safety, totals| {
+            request = decide(&ForwardSummary::of(safety, totals));
             request.heads()
         })?;
-        let summary = ForwardSummary::of(&run.safe, &run.totals);
+        let summary = ForwardSummary::of(run.safety, &run.totals);
         Ok(RolloutOutcome {
+            trajectories: summary.trajectories,
             safe_count: summary.safe_count,
             reward_objective: summary.reward_objective,
             constraint_objective: summary.constraint_objective,
             actor_gradient: ActorGradient::of(request, run.gradients),
-            critic_loss: run.totals.loss_sum / run.safe.len() as f64,
+            critic_loss: run.totals.loss_sum / run.safety.trajectories as f64,
             critic_gradient: run.totals.critic_gradient,
-            safe: run.safe,
         })
     }
 

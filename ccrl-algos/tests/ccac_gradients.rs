@@ -208,7 +208,7 @@ fn one_and_two_threads_give_identical_results() {
     };
     let (one, two) = (run(1), run(2));
     assert_eq!(one, two);
-    assert_eq!(one.safe.len(), 13);
+    assert_eq!(one.trajectories, 13);
 }
 
 /// A seed whose finite-difference step crosses a ReLU kink (found by

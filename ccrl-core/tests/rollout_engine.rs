@@ -184,7 +184,28 @@ fn recomputed_forward_passes_give_the_stored_results() {
     let (sys, init, actor) = setup();
     let stored = run(&sys, &init, &actor, Storage::Stored, true);
     assert_eq!(stored, run(&sys, &init, &actor, Storage::Recompute, true));
-    assert_eq!(stored.safe.len(), 11);
+    assert_eq!(stored.safety.trajectories, 11);
+}
+
+#[test]
+fn recomputing_fits_any_number_of_trajectories_and_storing_does_not() {
+    let (sys, init, actor) = setup();
+    let objective = Linear { rho: 0.9, trajectories: 1 };
+    let check = |trajectories, storage| {
+        let sizes = RolloutSettings { trajectories, horizon: 9, chunk_size: 3, precision: Precision::F64 };
+        let mut engine = Rollout::new(&sys, &init, sizes).unwrap();
+        engine.set_storage(storage);
+        engine.check_memory(&actor, &objective)
+    };
+    // 10^15 trajectories: their stored workspaces would take petabytes,
+    // and even a byte each would not fit.
+    let many = 1_000_000_000_000_000;
+    for storage in [Storage::Auto, Storage::Recompute] {
+        assert!(check(many, storage).is_ok(), "{storage:?}");
+    }
+    let refused = check(many, Storage::Stored).unwrap_err().to_string();
+    assert!(refused.contains("GiB") && refused.contains("trajectories (M)"), "{refused}");
+    assert!(check(11, Storage::Stored).is_ok());
 }
 
 #[test]

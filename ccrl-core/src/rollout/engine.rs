@@ -36,12 +36,28 @@ pub struct Rollout<'a, S: System, C> {
     single: Workspaces<f32, C>,
 }
 
+/// How many of a run's trajectories stayed safe (`h(s_t) < 0`) for all
+/// `t = 1..N`: a count, so that nothing a run keeps grows with `M`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SafeCount {
+    /// Trajectories simulated (`M`).
+    pub trajectories: usize,
+    /// Of those, the ones that stayed safe.
+    pub safe: usize,
+}
+
+impl SafeCount {
+    /// The estimated joint safe probability `safe / M`.
+    pub fn probability(&self) -> f64 {
+        self.safe as f64 / self.trajectories as f64
+    }
+}
+
 /// What a run measured and computed.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RolloutRun<Totals> {
-    /// Per trajectory, whether it stayed safe (`h(s_t) < 0`) for all
-    /// `t = 1..N`.
-    pub safe: Vec<bool>,
+    /// How many trajectories stayed safe.
+    pub safety: SafeCount,
     /// The method's measurements, summed in chunk order.
     pub totals: Totals,
     /// The actor's gradient of every head, in the order asked for.
@@ -109,7 +125,7 @@ impl<'a, S: System, C: Send> Rollout<'a, S, C> {
 
     /// Runs iteration `iteration` of seed `seed`: simulates every chunk and
     /// lets `objective` measure it; then computes the actor's gradient of
-    /// each head `decide` picks from what was measured (the safety flags and
+    /// each head `decide` picks from what was measured (the safe count and
     /// the totals).
     pub fn run<O: Objective<Chunk = C>>(
         &mut self,
@@ -117,7 +133,7 @@ impl<'a, S: System, C: Send> Rollout<'a, S, C> {
         objective: &O,
         seed: u64,
         iteration: u64,
-        decide: impl FnOnce(&[bool], &O::Totals) -> Vec<O::Head>,
+        decide: impl FnOnce(SafeCount, &O::Totals) -> Vec<O::Head>,
     ) -> Result<RolloutRun<O::Totals>> {
         Error::check_dim("actor input", self.system.state_dim(), actor.net.input_dim())?;
         Error::check_dim("actor output", self.system.action_dim(), actor.net.output_dim())?;
@@ -139,13 +155,13 @@ impl<S: System, O: Objective> Pass<'_, S, O> {
         spaces: &mut Workspaces<T, O::Chunk>,
         width: usize,
         recompute: bool,
-        decide: impl FnOnce(&[bool], &O::Totals) -> Vec<O::Head>,
+        decide: impl FnOnce(SafeCount, &O::Totals) -> Vec<O::Head>,
     ) -> RolloutRun<O::Totals> {
         spaces.prepare(self.system, self.settings, self.actor, self.objective, (width, !recompute));
-        let (safe, totals) = self.forward_phase(spaces);
-        let heads = decide(&safe, &totals);
+        let (safety, totals) = self.forward_phase(spaces);
+        let heads = decide(safety, &totals);
         let gradients = self.reverse_phase(spaces, recompute, &heads);
-        RolloutRun { safe, totals, gradients }
+        RolloutRun { safety, totals, gradients }
     }
 
     /// The chunks in batches of at most `width`, in chunk order:
@@ -166,9 +182,9 @@ impl<S: System, O: Objective> Pass<'_, S, O> {
         self.objective.measure(&ws.paths, &mut ws.method);
     }
 
-    /// Every chunk forward; the safety flags and the totals in chunk order.
-    fn forward_phase<T: NetScalar>(&self, spaces: &mut Workspaces<T, O::Chunk>) -> (Vec<bool>, O::Totals) {
-        let mut safe = Vec::with_capacity(self.settings.trajectories);
+    /// Every chunk forward; the safe count, and the totals in chunk order.
+    fn forward_phase<T: NetScalar>(&self, spaces: &mut Workspaces<T, O::Chunk>) -> (SafeCount, O::Totals) {
+        let mut safety = SafeCount { trajectories: self.settings.trajectories, safe: 0 };
         let mut totals = self.objective.totals();
         for (start, len) in self.batches(spaces.chunks.len()) {
             let batch = &mut spaces.chunks[..len];
@@ -176,11 +192,11 @@ impl<S: System, O: Objective> Pass<'_, S, O> {
             batch.par_iter_mut().enumerate().for_each(|(j, ws)| self.forward(ws, start + j, true));
             drop(parallel);
             for ws in batch.iter() {
-                safe.extend_from_slice(ws.paths.safe());
+                safety.safe += ws.paths.safe().iter().filter(|s| **s).count();
                 self.objective.accumulate(&mut totals, &ws.paths, &ws.method);
             }
         }
-        (safe, totals)
+        (safety, totals)
     }
 
     /// Every chunk's adjoint pass for `heads`; their gradients summed in

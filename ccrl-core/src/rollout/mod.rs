@@ -31,7 +31,7 @@
 //! - `storage`: stored or recomputed forward passes, and the memory check
 //!   ([`Storage`]);
 //! - `workspace`: one chunk's buffers, reused across runs;
-//! - `engine`: the phases and their sums ([`Rollout`], [`RolloutRun`]).
+//! - `engine`: the phases and their sums ([`Rollout`], [`RolloutRun`], [`SafeCount`]).
 //!
 //! Chunk `c` of iteration `k` draws its initial states and noise from
 //! stream `(seed, Train, k, c)` and chunk results are summed in chunk
@@ -48,7 +48,7 @@ mod storage;
 mod trajectories;
 mod workspace;
 
-pub use engine::{Rollout, RolloutRun};
+pub use engine::{Rollout, RolloutRun, SafeCount};
 pub use forward::{simulate, StepPolicy};
 pub use objective::Objective;
 pub use settings::RolloutSettings;

@@ -28,14 +28,12 @@ impl Storage {
     /// `pooled` in the recomputed one; fails, naming the sizes to lower,
     /// when the chosen form does not fit.
     pub(super) fn recomputes(self, settings: &RolloutSettings, stored: f64, pooled: f64) -> Result<bool> {
-        // Either way, every trajectory's safety flag is kept and returned.
-        let flags = settings.trajectories as f64 * std::mem::size_of::<bool>() as f64;
         let fields = "trajectories (M), horizon (N) or chunk_size";
         let stored = stored * settings.chunks() as f64;
-        let check_stored = || crate::memory::check_fits("rollout workspaces", stored + flags, fields);
+        let check_stored = || crate::memory::check_fits("rollout workspaces", stored, fields);
         let check_pool = || {
             let pool = pooled * pool_width(settings) as f64;
-            crate::memory::check_fits("rollout workspaces (recomputed)", pool + flags, fields)
+            crate::memory::check_fits("rollout workspaces (recomputed)", pool, fields)
         };
         match self {
             Storage::Stored => check_stored().map(|_| false),
