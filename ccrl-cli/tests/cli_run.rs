@@ -128,7 +128,12 @@ fn bad_input_exits_with_code_2_and_names_the_problem() {
         (TINY.replace("critic_lr: Constant(1e-3)", "critic_lr: Constant(0.0)"), "critic_lr"),
         (TINY.replace("evaluation: (trajectories: 2000", "evaluation: (trajectories: 0"), "evaluation.trajectories"),
         // Sizes no machine holds are refused before anything is allocated.
-        (TINY.replace("trajectories: 256", "trajectories: 10000000000000"), "trajectories (M), horizon (N)"),
+        // (Memory does not grow with M alone, so the chunk grows with it.)
+        (
+            TINY.replace("trajectories: 256", "trajectories: 10000000000000")
+                .replace("chunk_size: 64", "chunk_size: 10000000000000"),
+            "trajectories (M), horizon (N) or chunk_size",
+        ),
         (TINY.replace("horizon: 20", "horizon: 4000000000"), "GiB of memory"),
     ];
     for (i, (text, needle)) in cases.iter().enumerate() {
