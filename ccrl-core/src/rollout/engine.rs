@@ -46,13 +46,6 @@ pub struct SafeCount {
     pub safe: usize,
 }
 
-impl SafeCount {
-    /// The estimated joint safe probability `safe / M`.
-    pub fn probability(&self) -> f64 {
-        self.safe as f64 / self.trajectories as f64
-    }
-}
-
 /// What a run measured and computed.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RolloutRun<Totals> {
