@@ -43,6 +43,27 @@ pub fn bias_activate_columns<T: NetScalar>(out: &mut [T], rows: usize, bias: &[T
     )
 }
 
+/// [`bias_activate_columns`] for a ReLU, and `positive[j]` set to whether
+/// column `j` kept a positive value (every other value becomes `+0`).
+pub fn bias_relu_columns_marking<T: NetScalar>(out: &mut [T], rows: usize, bias: &[T], positive: &mut [bool]) {
+    layer_pass(
+        #[inline(always)]
+        || {
+            let zero = T::default();
+            for ((col, &b), flag) in out.chunks_exact_mut(rows).zip(bias).zip(positive.iter_mut()) {
+                let mut any = false;
+                for v in col.iter_mut() {
+                    let z = *v + b;
+                    let keep = z > zero;
+                    *v = if keep { z } else { zero };
+                    any |= keep;
+                }
+                *flag = any;
+            }
+        },
+    )
+}
+
 /// [`bias_activate_columns`] on a layer laid out transposed, one sample's
 /// `width` values after another:
 /// `out[j + width p] = act(out[j + width p] + bias[j])`.

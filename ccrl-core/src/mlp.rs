@@ -16,18 +16,19 @@
 //! matrix `W_l` (`in x out`, column-major) followed by its bias `b_l`.
 
 use crate::activation::Activation;
-use crate::elementwise::{
-    add_column_sums, bias_activate_columns, bias_activate_rows, scale_by_slope, scale_by_slope_and_sum,
-    scale_by_slope_and_sum_rows,
-};
+use crate::elementwise::{add_column_sums, bias_activate_columns, scale_by_slope, scale_by_slope_and_sum};
 use crate::input_map::InputMap;
 use crate::phase_meter::{self, Phase};
 use crate::scalar::NetScalar;
 use crate::stream_copy::copy_streaming;
 use crate::{Error, Result};
 use faer::{MatMut, MatRef};
+use live_units::LiveUnits;
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
+
+mod lean;
+mod live_units;
 
 /// A fully connected network `sizes[0] -> sizes[1] -> ... -> sizes[L]` with
 /// the same activation on every hidden layer and a linear output layer.
@@ -53,8 +54,11 @@ pub struct MlpTape<T = f64> {
     rows: usize,
     /// The mapped inputs (empty without an input map).
     input: Vec<T>,
-    /// Every hidden layer's activations; the first is empty in a lean tape.
+    /// Every hidden layer's activations; the first is empty in a lean tape,
+    /// and the others hold only their live units' columns.
     hidden: Vec<Vec<T>>,
+    /// A lean tape's live units of every hidden layer (empty otherwise).
+    live: Vec<LiveUnits>,
     output: Vec<T>,
     /// Whether the first hidden layer is left out and recomputed by the
     /// reverse pass ([`Mlp::new_lean_tape`]).
@@ -71,6 +75,13 @@ impl<T: NetScalar> MlpTape<T> {
     /// ([`Mlp::new_lean_tape`]).
     pub fn is_lean(&self) -> bool {
         self.lean
+    }
+
+    /// The units of hidden layer `l` that the last batch left alive, in
+    /// increasing order, when the tape is lean and its passes run on them
+    /// alone ([`Mlp::new_lean_tape`]); `None` otherwise.
+    pub fn live_units(&self, l: usize) -> Option<&[usize]> {
+        self.live.get(l).filter(|live| !live.all()).map(LiveUnits::units)
     }
 
     /// The network outputs of the last forward pass, `rows x output_dim`
@@ -92,6 +103,14 @@ pub struct MlpScratch<T = f64> {
     narrow: Vec<T>,
     /// Lane sums of the first layer's bias gradient for a lean tape.
     lanes: Vec<T>,
+    /// A lean tape's weights cut to the live units.
+    gathered: Vec<T>,
+    /// A lean tape's weight-gradient block on the live units.
+    block: Vec<T>,
+    /// A lean tape's biases or bias sums of the live units.
+    sums: Vec<T>,
+    /// Which units of a lean tape's hidden layer kept a positive value.
+    positive: Vec<bool>,
 }
 
 /// The most inputs at which [`Mlp::recomputes_first_layer`] holds.
@@ -252,6 +271,10 @@ impl Mlp {
     /// hidden layer when [`Mlp::recomputes_first_layer`] says so: the
     /// reverse pass computes it again from the inputs, with the same
     /// values. Written by [`Mlp::forward_streamed`] only.
+    ///
+    /// Its passes also leave out the hidden units that a batch keeps at
+    /// zero on every row ([`MlpTape::live_units`]): their terms add nothing
+    /// to any sum, and the results are the same bit for bit.
     pub fn new_lean_tape<T: NetScalar>(&self, capacity: usize) -> MlpTape<T> {
         self.tape(capacity, self.recomputes_first_layer())
     }
@@ -264,7 +287,9 @@ impl Mlp {
             .map(|(l, &w)| if lean && l == 0 { Vec::new() } else { vec![T::default(); capacity * w] })
             .collect();
         let input = if self.input.is_some() { vec![T::default(); capacity * self.input_dim()] } else { Vec::new() };
-        MlpTape { capacity, rows: 0, input, hidden, output: vec![T::default(); capacity * self.output_dim()], lean }
+        let live = if lean { widths.iter().map(|&w| LiveUnits::with_width(w)).collect() } else { Vec::new() };
+        let output = vec![T::default(); capacity * self.output_dim()];
+        MlpTape { capacity, rows: 0, input, hidden, live, output, lean }
     }
 
     /// Whether a lean tape leaves out the first hidden layer: when there
@@ -303,12 +328,18 @@ impl Mlp {
         let zeros = |len| vec![T::default(); len];
         let when = |needed: bool, len: usize| zeros(if needed { len } else { 0 });
         let lean = self.recomputes_first_layer();
+        let largest_weights = (0..self.num_layers()).map(|l| self.layer(l)).map(|l| l.inputs * l.outputs).max();
+        let largest_weights = largest_weights.unwrap_or(0);
         MlpScratch {
             a: zeros(len),
             b: zeros(len),
             first: when(lean, capacity * width),
             narrow: when(self.narrow_first_gradient(), self.input_dim() * width),
             lanes: when(lean, crate::elementwise::LANES * width),
+            gathered: when(lean, largest_weights),
+            block: when(lean, largest_weights),
+            sums: when(lean, self.max_width()),
+            positive: vec![false; if lean { self.max_width() } else { 0 }],
         }
     }
 
@@ -376,6 +407,9 @@ impl Mlp {
         assert!(rows <= tape.capacity, "batch larger than tape capacity");
         assert!(rows * self.max_width() <= scratch.a.len(), "batch larger than scratch capacity");
         tape.rows = rows;
+        if tape.lean {
+            return self.forward_lean(params, x, tape, scratch);
+        }
         let x = self.map_inputs(x, &mut tape.input);
         let last = self.num_layers() - 1;
         let (mut current, mut next) = (&mut scratch.a, &mut scratch.b);
@@ -392,10 +426,8 @@ impl Mlp {
             if l == last {
                 break;
             }
-            if !(tape.lean && l == 0) {
-                let _span = phase_meter::span(Phase::Elementwise);
-                copy_streaming(&mut tape.hidden[l][..rows * layer.outputs], out);
-            }
+            let _span = phase_meter::span(Phase::Elementwise);
+            copy_streaming(&mut tape.hidden[l][..rows * layer.outputs], out);
             std::mem::swap(&mut current, &mut next);
         }
     }
@@ -488,10 +520,10 @@ impl Mlp {
             Some(_) => MatRef::from_column_major_slice(&tape.input[..rows * self.input_dim()], rows, self.input_dim()),
         };
         self.seed_output_cotangent(d_out, rows, &mut scratch.a);
-        let last = self.num_layers() - 1;
-        // A lean tape's first two layers go through `backward_lean_tail`.
-        let lowest = if tape.lean { 2 } else { 0 };
-        for l in (lowest..=last).rev() {
+        if tape.lean {
+            return self.backward_lean(params, x, tape, grad, d_x, scratch);
+        }
+        for l in (0..self.num_layers()).rev() {
             let layer = self.layer(l);
             let delta = &scratch.a[..rows * layer.outputs];
             let input = if l == 0 {
@@ -513,7 +545,6 @@ impl Mlp {
             }
             self.cotangent_below(params, (l, rows), tape, grad.as_deref_mut(), scratch);
         }
-        self.backward_lean_tail(params, x, (rows, last == 1), grad, d_x, scratch);
     }
 
     /// Panics, naming the size, when a reverse pass's arguments do not fit
@@ -566,7 +597,7 @@ impl Mlp {
         let d = MatRef::from_column_major_slice(delta, rows, layer.outputs);
         let (gw, gb) = g[layer.weight..layer.bias + layer.outputs].split_at_mut(layer.inputs * layer.outputs);
         if l == 0 && self.narrow_first_gradient() {
-            add_transposed_product(gw, d, input, narrow);
+            add_transposed_product(gw, d, input, narrow, None);
         } else {
             let gw = MatMut::from_column_major_slice_mut(gw, layer.inputs, layer.outputs);
             T::gemm(gw, true, input.transpose(), d);
@@ -602,71 +633,6 @@ impl Mlp {
                 scale_by_slope_and_sum(next, below, y, rows, self.activation, sums);
             }
             None => scale_by_slope(next, below, y, self.activation),
-        }
-    }
-
-    /// Layers 1 and 0 of a lean tape's reverse pass, from layer 1's
-    /// cotangent in `scratch.a`. The first hidden layer is recomputed
-    /// transposed (`width x rows`, one sample's values together), and the
-    /// cotangent below it is taken transposed too: then the products that
-    /// meet the few inputs run along the width, several times faster than
-    /// along the inputs. Every entry is the same sum in the same order.
-    fn backward_lean_tail<T: NetScalar>(
-        &self,
-        params: &[T],
-        x: MatRef<'_, T>,
-        (rows, top): (usize, bool),
-        mut grad: Option<&mut [T]>,
-        d_x: Option<&mut [T]>,
-        scratch: &mut MlpScratch<T>,
-    ) {
-        let (first, second) = (self.layer(0), self.layer(1));
-        let width = first.outputs;
-        assert!(rows * width <= scratch.first.len(), "scratch made for another network");
-        let MlpScratch { a, b, first: h, narrow, lanes } = scratch;
-        let h = &mut h[..width * rows];
-        T::gemm(
-            MatMut::from_column_major_slice_mut(h, width, rows),
-            false,
-            weight(params, &first).transpose(),
-            x.transpose(),
-        );
-        bias_activate_rows(h, width, &params[first.bias..first.bias + width], self.activation);
-        let h = &h[..];
-        let delta = MatRef::from_column_major_slice(&a[..rows * second.outputs], rows, second.outputs);
-        if let Some(g) = grad.as_deref_mut() {
-            let (gw, gb) = g[second.weight..second.bias + second.outputs].split_at_mut(width * second.outputs);
-            let hm = MatRef::from_column_major_slice(h, width, rows);
-            T::gemm(MatMut::from_column_major_slice_mut(gw, width, second.outputs), true, hm, delta);
-            if top {
-                add_column_sums(&a[..rows * second.outputs], rows, gb);
-            }
-        }
-        let below = &mut b[..width * rows];
-        let w = weight(params, &second);
-        T::gemm(MatMut::from_column_major_slice_mut(below, width, rows), false, w, delta.transpose());
-        let next = &mut a[..width * rows];
-        match grad.as_deref_mut() {
-            Some(g) => {
-                let sums = (&mut g[first.bias..first.bias + width], &mut lanes[..]);
-                scale_by_slope_and_sum_rows(next, (below, h), width, self.activation, sums);
-            }
-            None => scale_by_slope(next, below, h, self.activation),
-        }
-        let delta = MatRef::from_column_major_slice(&a[..width * rows], width, rows).transpose();
-        if let Some(g) = grad {
-            let gw = &mut g[first.weight..first.bias];
-            if self.narrow_first_gradient() {
-                add_transposed_product(gw, delta, x, narrow);
-            } else {
-                let gw = MatMut::from_column_major_slice_mut(gw, first.inputs, width);
-                T::gemm(gw, true, x.transpose(), delta);
-            }
-        }
-        if let Some(dx) = d_x {
-            let w = weight(params, &first).transpose();
-            T::gemm(MatMut::from_column_major_slice_mut(dx, rows, first.inputs), false, delta, w);
-            self.unmap_input_gradient(dx, rows);
         }
     }
 
@@ -714,13 +680,24 @@ impl Mlp {
 }
 
 /// `g += xᵀ d` (`g` is `x.ncols() x d.ncols()`, column-major), computed as
-/// `t = dᵀ x` into `t` and then added entry by entry.
-fn add_transposed_product<T: NetScalar>(g: &mut [T], d: MatRef<'_, T>, x: MatRef<'_, T>, t: &mut [T]) {
+/// `t = dᵀ x` into `t` and then added entry by entry; with `units`, `d`
+/// holds the columns of those units of `g` alone.
+fn add_transposed_product<T: NetScalar>(
+    g: &mut [T],
+    d: MatRef<'_, T>,
+    x: MatRef<'_, T>,
+    t: &mut [T],
+    units: Option<&LiveUnits>,
+) {
     let (inputs, outputs) = (x.ncols(), d.ncols());
-    T::gemm(MatMut::from_column_major_slice_mut(t, outputs, inputs), false, d.transpose(), x);
+    if outputs == 0 {
+        return;
+    }
+    T::gemm(MatMut::from_column_major_slice_mut(&mut t[..outputs * inputs], outputs, inputs), false, d.transpose(), x);
     let _span = phase_meter::span(Phase::Elementwise);
-    for (j, col) in g.chunks_exact_mut(inputs).enumerate() {
-        for (i, v) in col.iter_mut().enumerate() {
+    for j in 0..outputs {
+        let unit = units.map_or(j, |u| u.units()[j]);
+        for (i, v) in g[unit * inputs..(unit + 1) * inputs].iter_mut().enumerate() {
             *v += t[j + outputs * i];
         }
     }
@@ -763,7 +740,7 @@ mod tests {
         let view = MatMut::from_column_major_slice_mut(&mut plain, inputs, outputs);
         T::gemm(view, true, x.as_ref().transpose(), d.as_ref());
         let (mut narrow, mut scratch) = (start.clone(), vec![T::default(); inputs * outputs]);
-        add_transposed_product(&mut narrow, d.as_ref(), x.as_ref(), &mut scratch);
+        add_transposed_product(&mut narrow, d.as_ref(), x.as_ref(), &mut scratch, None);
         let bits = |v: &[T]| v.iter().map(|x| x.to_f64().to_bits()).collect::<Vec<_>>();
         assert!(plain != start, "the product added nothing: the check proves nothing");
         assert_eq!(bits(&plain), bits(&narrow), "{rows} x {inputs} x {outputs}");

@@ -98,3 +98,57 @@ fn streamed_forward_with_maps_matches_the_ordinary_one() {
     net.set_input_map(None).unwrap();
     assert_same::<f32>(&net, 50, 64);
 }
+
+/// A ReLU network whose hidden units are dead on every input of `[-1, 1]^n`
+/// (bias far below zero), alive on every one, or alive on some.
+fn with_dead_units(sizes: &[usize], seed: u64) -> Mlp {
+    let mut rng = stream(seed, Purpose::Init, 0, 0);
+    let mut net = Mlp::new(sizes, Activation::Relu, &mut rng).unwrap();
+    let mut offset = 0;
+    let mut pick = stream(seed, Purpose::Other, 9, 0);
+    let params = net.params_mut();
+    for l in 0..sizes.len() - 1 {
+        let (inputs, outputs) = (sizes[l], sizes[l + 1]);
+        let bias = offset + inputs * outputs;
+        if l + 2 < sizes.len() {
+            for b in &mut params[bias..bias + outputs] {
+                *b += match pick.random_range(0..4) {
+                    0 => -50.0,
+                    1 => 50.0,
+                    _ => 0.0,
+                };
+            }
+        }
+        offset = bias + outputs;
+    }
+    net
+}
+
+#[test]
+fn lean_passes_leave_out_dead_units_with_the_same_bits() {
+    let shapes: [&[usize]; 5] =
+        [&[3, 64, 64, 1], &[3, 64, 64, 2], &[2, 40, 30, 20, 1], &[3, 48, 1], &[4, 64, 64, 64, 3]];
+    let mut cut = 0;
+    for (k, sizes) in shapes.iter().enumerate() {
+        let net = with_dead_units(sizes, 40 + k as u64);
+        assert!(net.recomputes_first_layer());
+        for (rows, capacity) in [(256, 256), (100, 128), (37, 40), (17, 17), (3, 8), (1, 4)] {
+            assert_same::<f32>(&net, rows, capacity);
+            assert_same::<f64>(&net, rows, capacity);
+            let params: Vec<f32> = net.params().iter().map(|&p| p as f32).collect();
+            let x = random_vec::<f32>(11, rows * net.input_dim());
+            let (mut tape, mut scratch) = (net.new_lean_tape::<f32>(capacity), net.new_scratch::<f32>(capacity));
+            net.forward_streamed(
+                &params,
+                MatRef::from_column_major_slice(&x, rows, net.input_dim()),
+                &mut tape,
+                &mut scratch,
+            );
+            cut += (0..sizes.len() - 2).filter(|&l| tape.live_units(l).is_some()).count();
+            if rows == 1 {
+                assert!(tape.live_units(0).is_none(), "one row: a cut would change faer's kernel");
+            }
+        }
+    }
+    assert!(cut >= 10, "only {cut} layers were cut: the comparison proves little");
+}
