@@ -99,6 +99,15 @@ pub struct IterationTiming {
     pub floors: Vec<f64>,
     /// Median of `floors`.
     pub floor: f64,
+    /// Floating-point operations of the same products on every unit of
+    /// the networks' layers: more than `flops` where the actor's passes
+    /// leave out the units a batch keeps at zero
+    /// ([`ccrl_core::mlp::MlpTape::live_units`]).
+    pub uncut_flops: f64,
+    /// The floor of those uncut products (the dense iteration's own
+    /// shapes, each timed alone), spread over the threads, timed after each
+    /// timed iteration.
+    pub uncut_floors: Vec<f64>,
     /// The floor timed right after each timed iteration with all the
     /// variant's threads doing products at once, their rates added
     /// ([`crate::together_floor`]); on one thread, `floors`.
@@ -195,6 +204,12 @@ impl IterationTiming {
         median_ratio(&self.seconds, &self.floors)
     }
 
+    /// The median over rounds of each iteration's time as a multiple of the
+    /// floor of its products on every unit ([`IterationTiming::uncut_floors`]).
+    pub fn uncut_floor_multiple(&self) -> f64 {
+        median_ratio(&self.seconds, &self.uncut_floors)
+    }
+
     /// The median over rounds of this variant's time over `faster`'s in
     /// the same round: how many times faster `faster` is.
     pub fn speedup_to(&self, faster: &IterationTiming) -> f64 {
@@ -260,10 +275,12 @@ impl IterationTiming {
             floor: median(&floors),
             seconds,
             together_floors: floors.clone(),
+            uncut_floors: floors.clone(),
             floors,
             workspace_bytes: 0.0,
             trips,
             flops: 1.0,
+            uncut_flops: 1.0,
             product_share: 0.0,
             phase_shares: shares,
             serial_share: 0.0,
@@ -326,6 +343,7 @@ pub(crate) fn bench_training_on<S: Plant>(
             bytes,
             seconds: vec![],
             floors: vec![],
+            uncut_floors: vec![],
             together: vec![],
             trips: vec![],
         });
@@ -350,8 +368,10 @@ pub(crate) fn bench_training_on<S: Plant>(
             median: median(&v.seconds),
             seconds: v.seconds,
             flops: m.products.flops(),
+            uncut_flops: m.products.uncut_tally().flops(),
             floor: median(&v.floors),
             floors: v.floors,
+            uncut_floors: v.uncut_floors,
             together_floors: v.together,
             workspace_bytes: v.bytes,
             trips: v.trips,
@@ -378,6 +398,7 @@ struct Variant<T> {
     bytes: f64,
     seconds: Vec<f64>,
     floors: Vec<f64>,
+    uncut_floors: Vec<f64>,
     together: Vec<f64>,
     trips: Vec<f64>,
 }
@@ -437,6 +458,7 @@ impl<T> Variant<T> {
         let key = (self.precision == Precision::F32, self.threads);
         let floor = floor_seconds(products, alone) / self.threads as f64;
         self.floors.push(floor);
+        self.uncut_floors.push(floor_seconds(&products.uncut_tally(), alone) / self.threads as f64);
         let together = match self.threads {
             1 => floor,
             _ => together_floor_seconds(products, &self.pool, round.together.entry(key).or_default()),

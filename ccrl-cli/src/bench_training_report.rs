@@ -25,21 +25,24 @@ fn precision_name(p: Precision) -> &'static str {
 /// products by shape and the speed-up from one to two threads.
 pub(crate) fn markdown(config: &ExperimentConfig, plan: &TrainingBenchPlan, timings: &[IterationTiming]) -> String {
     let mut md = format!(
-        "# One training iteration of {}\n\nMedian over {} iterations per variant (after {} untimed), the variants taking turns (in reverse order every other round). Floor: the iteration's own products (counted on one metered iteration) timed alone on one thread, divided by the threads, again after every timed iteration; × floor is the median of each round's ratio.\n\n| actor passes | threads | median (s) | min–max (s) | GFLOP | floor (s) | × floor | product rate (GFLOP/s per thread) |\n|---|---|---|---|---|---|---|---|\n",
+        "# One training iteration of {}\n\nMedian over {} iterations per variant (after {} untimed), the variants taking turns (in reverse order every other round). Floor: the iteration's own products (counted on one metered iteration) timed alone on one thread, divided by the threads, again after every timed iteration; × floor is the median of each round's ratio. The actor's passes leave out the hidden units that a batch keeps at zero on every row; the floor on all units is that of the same products on every unit (the dense iteration's shapes, timed the same way).\n\n| actor passes | threads | median (s) | min–max (s) | GFLOP | floor (s) | × floor | product rate (GFLOP/s per thread) | GFLOP on all units | floor on all units (s) | × that floor |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
         config.name, plan.iterations, plan.warmup
     );
     for t in timings {
         let (lo, hi) = t.seconds.iter().fold((f64::INFINITY, 0.0f64), |(l, h), &s| (l.min(s), h.max(s)));
         let _ = writeln!(
             md,
-            "| {} | {} | {:.4} | {lo:.4}–{hi:.4} | {:.2} | {:.4} | {:.2} | {:.1} |",
+            "| {} | {} | {:.4} | {lo:.4}–{hi:.4} | {:.2} | {:.4} | {:.2} | {:.1} | {:.2} | {:.4} | {:.2} |",
             precision_name(t.precision),
             t.threads,
             t.median,
             t.flops / 1e9,
             t.floor,
             t.floor_multiple(),
-            t.product_rate()
+            t.product_rate(),
+            t.uncut_flops / 1e9,
+            median(&t.uncut_floors),
+            t.uncut_floor_multiple()
         );
     }
     together_table(&mut md, timings);
@@ -77,7 +80,7 @@ fn shape_table(md: &mut String, t: &IterationTiming) {
         "\nProducts of the metered {} iteration on one thread, by shape (`dst rows x inner x cols`; `T` marks an operand read transposed, `+=` a product added to its destination):\n\n| shape | calls | GFLOP | inside (s) | alone (s) | inside / alone |\n|---|---|---|---|---|---|\n",
         precision_name(t.precision)
     );
-    for s in &t.shapes {
+    for s in t.shapes.iter().take(LISTED_SHAPES) {
         let sh = &s.shape;
         let mark = |transposed: bool| if transposed { "T" } else { "" };
         let _ = writeln!(
@@ -96,17 +99,33 @@ fn shape_table(md: &mut String, t: &IterationTiming) {
             s.inside / s.alone
         );
     }
+    let rest = &t.shapes[t.shapes.len().min(LISTED_SHAPES)..];
+    if !rest.is_empty() {
+        let sum = |f: &dyn Fn(&crate::bench_training::ShapeTiming) -> f64| rest.iter().map(f).sum::<f64>();
+        let (calls, inside, alone) = (sum(&|s| s.calls as f64), sum(&|s| s.inside), sum(&|s| s.alone));
+        let gflop = sum(&|s| s.shape.flops() * s.calls as f64) / 1e9;
+        let _ = writeln!(
+            md,
+            "| {} other shapes | {calls} | {gflop:.2} | {inside:.4} | {alone:.4} | {:.2} |",
+            rest.len(),
+            inside / alone
+        );
+    }
 }
+
+/// The product shapes listed one by one, largest first; the rest share
+/// one line.
+const LISTED_SHAPES: usize = 24;
 
 /// `training_time.csv`: one row per variant.
 pub(crate) fn csv(timings: &[IterationTiming]) -> String {
     let mut s = String::from(
-        "precision,threads,median_seconds,flops,floor_seconds,floor_multiple,product_share,elementwise_share,actor_share,critic_share,plant_share,optimiser_share,serial_share,workspace_bytes,trip_seconds,floor_and_trip_multiple,together_floor_seconds,together_floor_multiple\n",
+        "precision,threads,median_seconds,flops,floor_seconds,floor_multiple,product_share,elementwise_share,actor_share,critic_share,plant_share,optimiser_share,serial_share,workspace_bytes,trip_seconds,floor_and_trip_multiple,together_floor_seconds,together_floor_multiple,uncut_flops,uncut_floor_seconds,uncut_floor_multiple\n",
     );
     for t in timings {
         let _ = writeln!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
             precision_name(t.precision),
             t.threads,
             t.median,
@@ -124,7 +143,10 @@ pub(crate) fn csv(timings: &[IterationTiming]) -> String {
             median(&t.trips),
             t.floor_and_trip_multiple(),
             median(&t.together_floors),
-            t.together_floor_multiple()
+            t.together_floor_multiple(),
+            t.uncut_flops,
+            median(&t.uncut_floors),
+            t.uncut_floor_multiple()
         );
     }
     s

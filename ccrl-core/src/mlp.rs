@@ -693,7 +693,9 @@ fn add_transposed_product<T: NetScalar>(
     if outputs == 0 {
         return;
     }
-    T::gemm(MatMut::from_column_major_slice_mut(&mut t[..outputs * inputs], outputs, inputs), false, d.transpose(), x);
+    let t_view = MatMut::from_column_major_slice_mut(&mut t[..outputs * inputs], outputs, inputs);
+    let uncut = (g.len() / inputs.max(1), inputs, x.nrows());
+    crate::product_meter::cut_from(uncut, || T::gemm(t_view, false, d.transpose(), x));
     let _span = phase_meter::span(Phase::Elementwise);
     for j in 0..outputs {
         let unit = units.map_or(j, |u| u.units()[j]);

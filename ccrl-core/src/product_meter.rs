@@ -13,6 +13,7 @@
 
 use crate::scalar::NetScalar;
 use faer::{MatMut, MatRef};
+use std::cell::Cell;
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Mutex;
@@ -55,12 +56,23 @@ pub struct ProductTally {
     pub shape_seconds: BTreeMap<ProductShape, f64>,
     /// Seconds spent in products, summed over threads.
     pub seconds: f64,
+    /// Calls per shape as the products would be on every unit of the
+    /// networks' layers: the counted shape, or for a product cut to the
+    /// live units of a lean tape ([`crate::mlp::MlpTape::live_units`]),
+    /// the shape before the cut.
+    pub uncut: BTreeMap<ProductShape, u64>,
 }
 
 impl ProductTally {
     /// Floating-point operations of every counted product.
     pub fn flops(&self) -> f64 {
         self.calls.iter().map(|(s, &n)| s.flops() * n as f64).sum()
+    }
+
+    /// The tally of the products as they would be on every unit
+    /// ([`ProductTally::uncut`]), without their times.
+    pub fn uncut_tally(&self) -> ProductTally {
+        ProductTally { calls: self.uncut.clone(), ..ProductTally::default() }
     }
 
     /// Products counted.
@@ -80,6 +92,12 @@ impl ProductTally {
 }
 
 static ON: AtomicBool = AtomicBool::new(false);
+
+thread_local! {
+    /// The sizes `(rows, cols, inner)` the next product on this thread
+    /// would have on every unit ([`cut_from`]).
+    static UNCUT: Cell<Option<(usize, usize, usize)>> = const { Cell::new(None) };
+}
 static TALLY: Mutex<Option<ProductTally>> = Mutex::new(None);
 
 fn tally() -> std::sync::MutexGuard<'static, Option<ProductTally>> {
@@ -98,6 +116,20 @@ pub fn start() {
 pub fn stop() -> ProductTally {
     ON.store(false, Ordering::SeqCst);
     tally().take().unwrap_or_default()
+}
+
+/// Runs `product`, one product cut to the live units of its layers, and
+/// tells the meter, when it is on, the sizes `(rows, cols, inner)` it would
+/// have had on every unit.
+#[inline]
+pub(crate) fn cut_from<R>(uncut: (usize, usize, usize), product: impl FnOnce() -> R) -> R {
+    if !ON.load(Ordering::Relaxed) {
+        return product();
+    }
+    UNCUT.with(|u| u.set(Some(uncut)));
+    let out = product();
+    UNCUT.with(|u| u.set(None));
+    out
 }
 
 /// Runs `product` (which computes `dst (+)= lhs rhs`, `dst` with `cols`
@@ -129,6 +161,9 @@ pub(crate) fn metered<T: NetScalar>(
     if let Some(t) = tally().as_mut() {
         *t.calls.entry(shape).or_insert(0) += 1;
         *t.shape_seconds.entry(shape).or_insert(0.0) += seconds;
+        let uncut =
+            UNCUT.with(Cell::take).map_or(shape, |(rows, cols, inner)| ProductShape { rows, cols, inner, ..shape });
+        *t.uncut.entry(uncut).or_insert(0) += 1;
         t.seconds += seconds;
     }
 }
@@ -190,9 +225,12 @@ mod tests {
         let a = Mat::<f64>::from_fn(8, 3, |i, j| (i + j) as f64);
         let b = Mat::<f64>::from_fn(3, 5, |i, j| (i * j) as f64);
         let mut c = Mat::<f64>::zeros(8, 5);
+        let mut d = Mat::<f64>::zeros(8, 5);
+        // One test only switches the meter on: tests run side by side.
         start();
         f64::gemm(c.as_mut(), false, a.as_ref(), b.as_ref());
         f64::gemm(c.as_mut(), true, a.as_ref(), b.as_ref());
+        cut_from((8, 5, 11), || f64::gemm(d.as_mut(), false, a.as_ref(), b.as_ref()));
         let tally = stop();
         // Other tests may run products on other threads while the meter is
         // on: count only this test's shapes.
@@ -208,6 +246,12 @@ mod tests {
         assert!(tally.calls.get(&shape(false)).copied().unwrap_or(0) >= 1);
         assert!(tally.calls.get(&shape(true)).copied().unwrap_or(0) >= 1);
         assert_eq!(shape(true).flops(), 240.0);
+        // The cut product counts as itself, and uncut as it would have been.
+        let uncut = ProductShape { inner: 11, ..shape(false) };
+        assert!(tally.calls.get(&shape(false)).copied().unwrap_or(0) >= 2);
+        assert!(tally.uncut.get(&uncut).copied().unwrap_or(0) >= 1, "the cut product's shape before the cut");
+        assert!(tally.uncut.get(&shape(true)).copied().unwrap_or(0) >= 1, "a product not cut is its own uncut shape");
+        assert!(tally.uncut_tally().flops() > tally.flops());
         // The product still happened: c = 2 a b.
         let expected = 2.0 * (a.as_ref() * b.as_ref())[(7, 4)];
         assert_eq!(c[(7, 4)], expected);

@@ -18,6 +18,7 @@ use crate::elementwise::{
     scale_by_slope_and_sum_rows,
 };
 use crate::phase_meter::{self, Phase};
+use crate::product_meter;
 use crate::scalar::NetScalar;
 use crate::stream_copy::copy_streaming;
 use faer::{MatMut, MatRef};
@@ -49,7 +50,7 @@ impl Mlp {
             let w = weight_block(params, &layer, (live_in.and_then(partial), None), gathered);
             let out: &mut [T] = if l == last { &mut tape.output } else { &mut next[..] };
             let out = &mut out[..rows * layer.outputs];
-            product(out, input, w);
+            product(out, input, w, (rows, layer.outputs, layer.inputs));
             let bias = &params[layer.bias..layer.bias + layer.outputs];
             if l == last {
                 self.finish_outputs(out, rows, bias);
@@ -142,7 +143,7 @@ impl Mlp {
         }
         let w = weight_block(params, &layer, (partial(live_in), live_out.and_then(partial)), gathered);
         let below = &mut b[..rows * inner];
-        product(below, delta, w.transpose());
+        product(below, delta, w.transpose(), (rows, layer.inputs, layer.outputs));
         let next = &mut a[..rows * inner];
         match grad {
             Some(g) => {
@@ -191,7 +192,7 @@ impl Mlp {
         }
         let w = weight_block(params, &second, (partial(live0), live1.and_then(partial)), gathered);
         let below = &mut b[..units * rows];
-        product(below, w, delta.transpose());
+        product(below, w, delta.transpose(), (second.inputs, rows, second.outputs));
         let next = &mut a[..units * rows];
         match grad.as_deref_mut() {
             Some(g) => with_live_sums(layer_bias(g, &first), partial(live0), sums, |s| {
@@ -210,7 +211,7 @@ impl Mlp {
         }
         if let Some(dx) = d_x {
             let w = weight_block(params, &first, (None, partial(live0)), gathered);
-            product(&mut dx[..rows * first.inputs], delta, w.transpose());
+            product(&mut dx[..rows * first.inputs], delta, w.transpose(), (rows, first.inputs, first.outputs));
             self.unmap_input_gradient(dx, rows);
         }
     }
@@ -229,7 +230,7 @@ impl Mlp {
         assert!(rows * units <= h.len(), "scratch made for another network");
         let h = &mut h[..units * rows];
         let w = weight_block(params, &first, (None, partial(live)), gathered);
-        product(h, w.transpose(), x.transpose());
+        product(h, w.transpose(), x.transpose(), (first.outputs, rows, first.inputs));
         let all_bias = &params[first.bias..first.bias + first.outputs];
         let bias = gather(bias, (all_bias, first.outputs), partial(live), None);
         bias_activate_rows(h, units, bias, self.activation);
@@ -268,12 +269,14 @@ fn weight_block<'p, T: NetScalar>(
 
 /// `dst = lhs rhs` (`dst` column-major, as many rows as `lhs`); all `+0`
 /// when the inner size is zero, as the dense product with every unit dead
-/// would give.
-fn product<T: NetScalar>(dst: &mut [T], lhs: MatRef<'_, T>, rhs: MatRef<'_, T>) {
+/// would give. `uncut` is the product's `(rows, cols, inner)` on every
+/// unit, for the product meter.
+fn product<T: NetScalar>(dst: &mut [T], lhs: MatRef<'_, T>, rhs: MatRef<'_, T>, uncut: (usize, usize, usize)) {
     if lhs.ncols() == 0 {
         dst.fill(T::default());
     } else if !dst.is_empty() {
-        T::gemm(MatMut::from_column_major_slice_mut(dst, lhs.nrows(), rhs.ncols()), false, lhs, rhs);
+        let dst = MatMut::from_column_major_slice_mut(dst, lhs.nrows(), rhs.ncols());
+        product_meter::cut_from(uncut, || T::gemm(dst, false, lhs, rhs));
     }
 }
 
@@ -295,7 +298,9 @@ fn add_block_product<T: NetScalar>(
         return;
     }
     let part = gather(block, (g, height), units.0, units.1);
-    T::gemm(MatMut::from_column_major_slice_mut(part, rows, cols), true, lhs, rhs);
+    let uncut = (height, g.len() / height, lhs.ncols());
+    let part_view = MatMut::from_column_major_slice_mut(&mut *part, rows, cols);
+    product_meter::cut_from(uncut, || T::gemm(part_view, true, lhs, rhs));
     scatter((g, height), part, units.0, units.1);
 }
 
