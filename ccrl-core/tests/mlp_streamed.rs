@@ -152,3 +152,40 @@ fn lean_passes_leave_out_dead_units_with_the_same_bits() {
     }
     assert!(cut >= 10, "only {cut} layers were cut: the comparison proves little");
 }
+
+/// Scratch reused across parameter sets and batches gives what fresh
+/// scratch gives: nothing cut from one set of weights serves another.
+#[test]
+fn reused_scratch_follows_new_weights() {
+    let sizes = [3, 64, 64, 1];
+    let one = with_dead_units(&sizes, 60);
+    // The upper layers scaled by a positive factor: other weights, the same
+    // live units, so only the weights can tell the kept cuts are stale.
+    let mut two = one.clone();
+    let first_layer = 3 * 64 + 64;
+    two.params_mut()[first_layer..].iter_mut().for_each(|p| *p *= 1.5);
+    let rows = 200;
+    let x = random_vec::<f32>(21, rows * 3);
+    let d = random_vec::<f32>(22, rows);
+    let xm = MatRef::from_column_major_slice(&x, rows, 3);
+    let run = |net: &Mlp, tape: &mut ccrl_core::mlp::MlpTape<f32>, scratch: &mut ccrl_core::mlp::MlpScratch<f32>| {
+        let params: Vec<f32> = net.params().iter().map(|&p| p as f32).collect();
+        net.forward_streamed(&params, xm, tape, scratch);
+        let (mut grad, mut dx) = (vec![0.0f32; net.num_params()], vec![0.0f32; rows * 3]);
+        net.backward_with(&params, xm, tape, &d, Some(&mut grad), Some(&mut dx), scratch);
+        assert!(tape.live_units(0).is_some() && tape.live_units(1).is_some(), "nothing was cut");
+        [tape.output().to_vec(), grad, dx]
+    };
+    let (mut tape, mut scratch) = (one.new_lean_tape::<f32>(rows), one.new_scratch::<f32>(rows));
+    run(&one, &mut tape, &mut scratch);
+    let units = |tape: &ccrl_core::mlp::MlpTape<f32>| {
+        (tape.live_units(0).map(<[usize]>::to_vec), tape.live_units(1).map(<[usize]>::to_vec))
+    };
+    let before = units(&tape);
+    let reused = run(&two, &mut tape, &mut scratch);
+    assert_eq!(units(&tape), before, "the scaled network left other units alive");
+    let fresh = run(&two, &mut two.new_lean_tape::<f32>(rows), &mut two.new_scratch::<f32>(rows));
+    for (a, b) in reused.iter().zip(&fresh) {
+        assert_eq!(bits(a), bits(b));
+    }
+}
