@@ -60,7 +60,7 @@ impl Mlp {
             bias_relu_columns_marking(out, rows, bias, positive);
             live.set_from_flags(positive);
             let _span = phase_meter::span(Phase::Elementwise);
-            if self.cuts_keep_kernels(l, rows, (inner, live.len())) {
+            if worth_cutting(live.len(), layer.outputs) && self.cuts_keep_kernels(l, rows, (inner, live.len())) {
                 live.move_to_front(out, rows);
             } else {
                 live.keep_all();
@@ -236,6 +236,14 @@ impl Mlp {
         bias_activate_rows(h, units, bias, self.activation);
         h
     }
+}
+
+/// Whether a layer of `width` units with `live` of them alive is worth
+/// cutting: each dead unit saves its share of three products, while the
+/// cut itself moves the weights and the gradient blocks once per batch, so
+/// a layer cut for one or two dead units of many would run slower.
+fn worth_cutting(live: usize, width: usize) -> bool {
+    live * 8 <= width * 7
 }
 
 /// `src` (`height` rows, column-major) transposed into `dst`.
