@@ -35,10 +35,15 @@ fn times_iterations_and_counts_their_products() {
     for row in &rows {
         let num = |i: usize| row[i].parse::<f64>().unwrap();
         let (median, flops, floor) = (num(2), num(3), num(4));
-        // The critic's products come on top of the actor's, and are far
-        // fewer: the count must lie between the actor's and twice it.
+        // On all units, the critic's products come on top of the actor's,
+        // and are far fewer: the count must lie between the actor's and
+        // twice it. The products run leave out the units a batch keeps at
+        // zero, so they are at most that.
         let actor = tiny_actor_flops();
-        assert!(flops > actor && flops < 2.0 * actor, "{flops} against the actor's {actor}");
+        let (uncut, uncut_floor, uncut_multiple) = (num(18), num(19), num(20));
+        assert!(uncut > actor && uncut < 2.0 * actor, "{uncut} against the actor's {actor}");
+        assert!(flops > 0.0 && flops <= uncut, "{flops} run against {uncut} on all units");
+        assert!(uncut_floor > 0.0 && uncut_multiple > 0.0, "{row:?}");
         assert!(median > 0.0 && floor > 0.0, "{row:?}");
         // The stored workspaces hold at least the actor's hidden layers of
         // every trajectory and step, and their trip takes time.

@@ -408,7 +408,7 @@ impl Mlp {
         assert!(rows * self.max_width() <= scratch.a.len(), "batch larger than scratch capacity");
         tape.rows = rows;
         if tape.lean {
-            return self.forward_lean(params, x, tape, scratch);
+            return self.forward_lean(params, x, (tape, true), scratch);
         }
         let x = self.map_inputs(x, &mut tape.input);
         let last = self.num_layers() - 1;
@@ -430,6 +430,29 @@ impl Mlp {
             copy_streaming(&mut tape.hidden[l][..rows * layer.outputs], out);
             std::mem::swap(&mut current, &mut next);
         }
+    }
+
+    /// [`Mlp::forward_with`] on any tape, a lean one included, writing it
+    /// plainly: for a tape read back soon after, while it is still in
+    /// cache. The tape holds what [`Mlp::forward_streamed`] writes, bit for
+    /// bit.
+    #[track_caller]
+    pub fn forward_kept<T: NetScalar>(
+        &self,
+        params: &[T],
+        x: MatRef<'_, T>,
+        tape: &mut MlpTape<T>,
+        scratch: &mut MlpScratch<T>,
+    ) {
+        if !tape.lean {
+            return self.forward_with(params, x, tape);
+        }
+        assert_eq!(params.len(), self.num_params(), "parameter count");
+        assert_eq!(x.ncols(), self.input_dim(), "input width");
+        assert!(x.nrows() <= tape.capacity, "batch larger than tape capacity");
+        assert!(x.nrows() * self.max_width() <= scratch.a.len(), "batch larger than scratch capacity");
+        tape.rows = x.nrows();
+        self.forward_lean(params, x, (tape, false), scratch);
     }
 
     /// The first layer's input: `x` itself, or `x` through the input map,

@@ -23,6 +23,8 @@ enum Form {
     Streamed,
     /// Streamed into a lean tape.
     Lean,
+    /// Written plainly into a lean tape ([`Mlp::forward_kept`]).
+    Kept,
 }
 
 /// Outputs, weight gradient and input gradient after a forward pass of
@@ -32,18 +34,19 @@ fn passes<T: NetScalar>(net: &Mlp, rows: usize, capacity: usize, form: Form) -> 
     let x = random_vec::<T>(11, rows * net.input_dim());
     let d_out = random_vec::<T>(12, rows * net.output_dim());
     let xm = MatRef::from_column_major_slice(&x, rows, net.input_dim());
-    let mut tape = if form == Form::Lean { net.new_lean_tape::<T>(capacity) } else { net.new_tape::<T>(capacity) };
-    assert_eq!(tape.is_lean(), form == Form::Lean && net.recomputes_first_layer());
+    let lean = matches!(form, Form::Lean | Form::Kept);
+    let mut tape = if lean { net.new_lean_tape::<T>(capacity) } else { net.new_tape::<T>(capacity) };
+    assert_eq!(tape.is_lean(), lean && net.recomputes_first_layer());
     let mut scratch = net.new_scratch::<T>(capacity);
     // An earlier, larger batch leaves its values in the tape and scratch:
     // none may leak into this one.
     let wide = random_vec::<T>(13, capacity * net.input_dim());
     let wide = MatRef::from_column_major_slice(&wide, capacity, net.input_dim());
     net.forward_streamed(&params, wide, &mut tape, &mut scratch);
-    if form == Form::Plain {
-        net.forward_with(&params, xm, &mut tape);
-    } else {
-        net.forward_streamed(&params, xm, &mut tape, &mut scratch);
+    match form {
+        Form::Plain => net.forward_with(&params, xm, &mut tape),
+        Form::Kept => net.forward_kept(&params, xm, &mut tape, &mut scratch),
+        Form::Streamed | Form::Lean => net.forward_streamed(&params, xm, &mut tape, &mut scratch),
     }
     let outputs = tape.output().to_vec();
     let (mut grad, mut dx) = (vec![T::default(); net.num_params()], vec![T::default(); rows * net.input_dim()]);
@@ -57,7 +60,7 @@ fn bits<T: NetScalar>(v: &[T]) -> Vec<u64> {
 
 fn assert_same<T: NetScalar>(net: &Mlp, rows: usize, capacity: usize) {
     let plain = passes::<T>(net, rows, capacity, Form::Plain);
-    for form in [Form::Streamed, Form::Lean] {
+    for form in [Form::Streamed, Form::Lean, Form::Kept] {
         let other = passes::<T>(net, rows, capacity, form);
         for (what, (a, b)) in ["outputs", "weight gradient", "input gradient"].iter().zip(plain.iter().zip(&other)) {
             assert!(a.iter().any(|v| v.to_f64() != 0.0), "{what}: all zero, nothing compared");

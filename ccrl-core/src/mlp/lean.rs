@@ -28,12 +28,14 @@ use faer::{MatMut, MatRef};
 const SMALL_PRODUCT: usize = 16 * 16 * 16;
 
 impl Mlp {
-    /// [`Mlp::forward_streamed`] into a lean tape.
+    /// The forward pass into a lean tape, written with streaming stores
+    /// when `streamed` ([`Mlp::forward_streamed`]) or plainly, to be read
+    /// back while still in cache ([`Mlp::forward_kept`]).
     pub(super) fn forward_lean<T: NetScalar>(
         &self,
         params: &[T],
         x: MatRef<'_, T>,
-        tape: &mut MlpTape<T>,
+        (tape, streamed): (&mut MlpTape<T>, bool),
         scratch: &mut MlpScratch<T>,
     ) {
         let rows = x.nrows();
@@ -67,7 +69,11 @@ impl Mlp {
             }
             if l > 0 {
                 let kept = rows * live.len();
-                copy_streaming(&mut tape.hidden[l][..kept], &out[..kept]);
+                if streamed {
+                    copy_streaming(&mut tape.hidden[l][..kept], &out[..kept]);
+                } else {
+                    tape.hidden[l][..kept].copy_from_slice(&out[..kept]);
+                }
             }
             std::mem::swap(&mut current, &mut next);
         }

@@ -26,15 +26,15 @@ pub(super) struct ActorPasses<T> {
 }
 
 impl<T: NetScalar> ActorPasses<T> {
-    /// Room for `cap` trajectories of `horizon` steps; `stored` says
-    /// whether the tapes are kept from the forward to the reverse phase
-    /// (then they are lean, [`Mlp::new_lean_tape`], and every forward pass
-    /// is streamed).
+    /// Room for `cap` trajectories of `horizon` steps, in lean tapes
+    /// ([`Mlp::new_lean_tape`]) where the network allows: their passes
+    /// run on the live units alone, whether the tapes are kept from the
+    /// forward to the reverse phase or recomputed just before it.
     ///
     /// [`Mlp::new_lean_tape`]: crate::mlp::Mlp::new_lean_tape
-    pub(super) fn new(actor: &Actor, cap: usize, horizon: usize, stored: bool) -> Self {
+    pub(super) fn new(actor: &Actor, cap: usize, horizon: usize) -> Self {
         let (n, m) = (actor.net.input_dim(), actor.net.output_dim());
-        let tape = |_| if stored { actor.net.new_lean_tape(cap) } else { actor.net.new_tape(cap) };
+        let tape = |_| actor.net.new_lean_tape(cap);
         Self {
             cap,
             n,
@@ -48,9 +48,9 @@ impl<T: NetScalar> ActorPasses<T> {
     }
 
     /// About the bytes of [`ActorPasses::new`]'s inputs and tapes.
-    pub(super) fn bytes(actor: &Actor, cap: usize, horizon: usize, stored: bool) -> f64 {
+    pub(super) fn bytes(actor: &Actor, cap: usize, horizon: usize) -> f64 {
         let net_bytes = std::mem::size_of::<T>() as f64;
-        let width = (actor.net.input_dim() + actor.net.tape_width(stored)) as f64;
+        let width = (actor.net.input_dim() + actor.net.tape_width(true)) as f64;
         net_bytes * (horizon as f64 + 1.0) * cap as f64 * width
     }
 
@@ -74,7 +74,7 @@ impl<T: NetScalar> ActorPasses<T> {
         if streamed {
             actor.net.forward_streamed(&self.params, x, &mut self.tapes[t], &mut self.scratch);
         } else {
-            actor.net.forward_with(&self.params, x, &mut self.tapes[t]);
+            actor.net.forward_kept(&self.params, x, &mut self.tapes[t], &mut self.scratch);
         }
         actor.squash_outputs(&self.tapes[t], actions);
     }

@@ -92,22 +92,22 @@ impl<'a, S: System, C: Send> Rollout<'a, S, C> {
     /// About the bytes the workspaces of a run with `actor` and `objective`
     /// take when every chunk's is kept: they grow with `M N`.
     pub fn workspace_bytes<O: Objective<Chunk = C>>(&self, actor: &Actor, objective: &O) -> f64 {
-        self.settings.chunks() as f64 * self.chunk_bytes(actor, objective, true)
+        self.settings.chunks() as f64 * self.chunk_bytes(actor, objective)
     }
 
-    /// About the bytes of one chunk's workspace, in the stored form or not.
-    fn chunk_bytes<O: Objective<Chunk = C>>(&self, actor: &Actor, objective: &O, stored: bool) -> f64 {
+    /// About the bytes of one chunk's workspace (the same in either form).
+    fn chunk_bytes<O: Objective<Chunk = C>>(&self, actor: &Actor, objective: &O) -> f64 {
         match self.settings.precision {
-            Precision::F64 => Workspace::<f64, C>::bytes(self.system, &self.settings, actor, objective, stored),
-            Precision::F32 => Workspace::<f32, C>::bytes(self.system, &self.settings, actor, objective, stored),
+            Precision::F64 => Workspace::<f64, C>::bytes(self.system, &self.settings, actor, objective),
+            Precision::F32 => Workspace::<f32, C>::bytes(self.system, &self.settings, actor, objective),
         }
     }
 
     /// Whether the reverse phase recomputes each chunk's forward pass
     /// ([`Storage::recomputes`]).
     fn recomputes<O: Objective<Chunk = C>>(&self, actor: &Actor, objective: &O) -> Result<bool> {
-        let per_chunk = |stored| self.chunk_bytes(actor, objective, stored);
-        self.storage.recomputes(&self.settings, per_chunk(true), per_chunk(false))
+        let per_chunk = self.chunk_bytes(actor, objective);
+        self.storage.recomputes(&self.settings, per_chunk, per_chunk)
     }
 
     /// Fails, naming the sizes to lower, when the workspaces do not fit in

@@ -27,30 +27,28 @@ impl<T: NetScalar, C> Workspace<T, C> {
         settings: &RolloutSettings,
         actor: &Actor,
         objective: &O,
-        stored: bool,
     ) -> Self {
         let (cap, horizon) = (settings.chunk_size, settings.horizon);
         Self {
             paths: Trajectories::for_system(system, horizon, cap),
-            actor: ActorPasses::new(actor, cap, horizon, stored),
+            actor: ActorPasses::new(actor, cap, horizon),
             adjoint: Adjoint::new(system, actor, cap),
             method: objective.new_chunk(cap),
         }
     }
 
     /// About the bytes of one workspace: what grows with the chunk and
-    /// the horizon; `stored` as in [`Workspaces::prepare`].
+    /// the horizon, the same in the stored and the recomputed form.
     pub(super) fn bytes<S: System, O: Objective>(
         system: &S,
         settings: &RolloutSettings,
         actor: &Actor,
         objective: &O,
-        stored: bool,
     ) -> f64 {
         let (n, m, q) = (system.state_dim(), system.action_dim(), system.noise_dim());
         let (cap, horizon) = (settings.chunk_size, settings.horizon);
         Trajectories::bytes((n, m, q), horizon, cap)
-            + ActorPasses::<T>::bytes(actor, cap, horizon, stored)
+            + ActorPasses::<T>::bytes(actor, cap, horizon)
             + objective.chunk_bytes(cap)
     }
 }
@@ -72,8 +70,8 @@ impl<T, C> Default for Workspaces<T, C> {
 impl<T: NetScalar, C: Send> Workspaces<T, C> {
     /// Makes `width` workspaces that fit `actor` and `objective`, reusing
     /// the current ones when they do; `stored` says whether they are kept
-    /// from the forward to the reverse phase (the stored form, whose tapes
-    /// are lean) or reused for every chunk in turn.
+    /// from the forward to the reverse phase (the stored form) or reused
+    /// for every chunk in turn.
     pub(super) fn prepare<S: System, O: Objective<Chunk = C>>(
         &mut self,
         system: &S,
@@ -87,10 +85,8 @@ impl<T: NetScalar, C: Send> Workspaces<T, C> {
             && self.shape == actor.net.sizes()
             && self.chunks.iter().all(|ws| objective.fits(&ws.method));
         if !fits {
-            self.chunks = (0..width)
-                .into_par_iter()
-                .map(|_| Workspace::new(system, settings, actor, objective, stored))
-                .collect();
+            self.chunks =
+                (0..width).into_par_iter().map(|_| Workspace::new(system, settings, actor, objective)).collect();
             self.shape = actor.net.sizes().to_vec();
             self.stored = stored;
         }
