@@ -401,12 +401,7 @@ impl Mlp {
         tape: &mut MlpTape<T>,
         scratch: &mut MlpScratch<T>,
     ) {
-        assert_eq!(params.len(), self.num_params(), "parameter count");
-        let rows = x.nrows();
-        assert_eq!(x.ncols(), self.input_dim(), "input width");
-        assert!(rows <= tape.capacity, "batch larger than tape capacity");
-        assert!(rows * self.max_width() <= scratch.a.len(), "batch larger than scratch capacity");
-        tape.rows = rows;
+        let rows = self.start_scratch_forward(params, x, tape, scratch);
         if tape.lean {
             return self.forward_lean(params, x, (tape, true), scratch);
         }
@@ -447,12 +442,28 @@ impl Mlp {
         if !tape.lean {
             return self.forward_with(params, x, tape);
         }
-        assert_eq!(params.len(), self.num_params(), "parameter count");
-        assert_eq!(x.ncols(), self.input_dim(), "input width");
-        assert!(x.nrows() <= tape.capacity, "batch larger than tape capacity");
-        assert!(x.nrows() * self.max_width() <= scratch.a.len(), "batch larger than scratch capacity");
-        tape.rows = x.nrows();
+        self.start_scratch_forward(params, x, tape, scratch);
         self.forward_lean(params, x, (tape, false), scratch);
+    }
+
+    /// Panics, naming the size, when a forward pass through `scratch` does
+    /// not fit the network, the tape or the scratch; then records the
+    /// batch's rows in `tape` and returns them.
+    #[track_caller]
+    fn start_scratch_forward<T: NetScalar>(
+        &self,
+        params: &[T],
+        x: MatRef<'_, T>,
+        tape: &mut MlpTape<T>,
+        scratch: &MlpScratch<T>,
+    ) -> usize {
+        assert_eq!(params.len(), self.num_params(), "parameter count");
+        let rows = x.nrows();
+        assert_eq!(x.ncols(), self.input_dim(), "input width");
+        assert!(rows <= tape.capacity, "batch larger than tape capacity");
+        assert!(rows * self.max_width() <= scratch.a.len(), "batch larger than scratch capacity");
+        tape.rows = rows;
+        rows
     }
 
     /// The first layer's input: `x` itself, or `x` through the input map,
