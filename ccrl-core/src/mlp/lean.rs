@@ -12,7 +12,7 @@
 //! passes compute, bit for bit (the tests of `mlp_streamed` compare them).
 
 use super::live_units::{gather, partial, scatter, LiveUnits};
-use super::{Layer, Mlp, MlpScratch, MlpTape};
+use super::{weight, Layer, Mlp, MlpScratch, MlpTape};
 use crate::elementwise::{
     add_column_sums, bias_activate_rows, bias_relu_columns_marking, scale_by_slope, scale_by_slope_and_sum,
     scale_by_slope_and_sum_rows,
@@ -272,12 +272,11 @@ fn weight_block<'p, T: NetScalar>(
     (rows, cols): (Option<&LiveUnits>, Option<&LiveUnits>),
     gathered: &'p mut [T],
 ) -> MatRef<'p, T> {
-    let w = &params[layer.weight..layer.bias];
     if rows.is_none() && cols.is_none() {
-        return MatRef::from_column_major_slice(w, layer.inputs, layer.outputs);
+        return weight(params, layer);
     }
     let (height, width) = (rows.map_or(layer.inputs, LiveUnits::len), cols.map_or(layer.outputs, LiveUnits::len));
-    let block = gather(gathered, (w, layer.inputs), rows, cols);
+    let block = gather(gathered, (&params[layer.weight..layer.bias], layer.inputs), rows, cols);
     MatRef::from_column_major_slice(block, height, width)
 }
 

@@ -106,8 +106,7 @@ impl<'a, S: System, C: Send> Rollout<'a, S, C> {
     /// Whether the reverse phase recomputes each chunk's forward pass
     /// ([`Storage::recomputes`]).
     fn recomputes<O: Objective<Chunk = C>>(&self, actor: &Actor, objective: &O) -> Result<bool> {
-        let per_chunk = self.chunk_bytes(actor, objective);
-        self.storage.recomputes(&self.settings, per_chunk, per_chunk)
+        self.storage.recomputes(&self.settings, self.chunk_bytes(actor, objective))
     }
 
     /// Fails, naming the sizes to lower, when the workspaces do not fit in

@@ -24,15 +24,14 @@ pub enum Storage {
 
 impl Storage {
     /// Whether the reverse phase recomputes each chunk's forward pass, when
-    /// one chunk's workspace takes `stored` bytes in the stored form and
-    /// `pooled` in the recomputed one; fails, naming the sizes to lower,
-    /// when the chosen form does not fit.
-    pub(super) fn recomputes(self, settings: &RolloutSettings, stored: f64, pooled: f64) -> Result<bool> {
+    /// one chunk's workspace takes `chunk` bytes (in either form); fails,
+    /// naming the sizes to lower, when the chosen form does not fit.
+    pub(super) fn recomputes(self, settings: &RolloutSettings, chunk: f64) -> Result<bool> {
         let fields = "trajectories (M), horizon (N) or chunk_size";
-        let stored = stored * settings.chunks() as f64;
+        let stored = chunk * settings.chunks() as f64;
         let check_stored = || crate::memory::check_fits("rollout workspaces", stored, fields);
         let check_pool = || {
-            let pool = pooled * pool_width(settings) as f64;
+            let pool = chunk * pool_width(settings) as f64;
             crate::memory::check_fits("rollout workspaces (recomputed)", pool, fields)
         };
         match self {
