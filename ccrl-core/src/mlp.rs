@@ -22,11 +22,13 @@ use crate::phase_meter::{self, Phase};
 use crate::scalar::NetScalar;
 use crate::stream_copy::copy_streaming;
 use crate::{Error, Result};
+use cut_weights::CutWeights;
 use faer::{MatMut, MatRef};
 use live_units::LiveUnits;
 use rand::{Rng, RngExt};
 use serde::{Deserialize, Serialize};
 
+mod cut_weights;
 mod lean;
 mod live_units;
 
@@ -63,6 +65,17 @@ pub struct MlpTape<T = f64> {
     /// Whether the first hidden layer is left out and recomputed by the
     /// reverse pass ([`Mlp::new_lean_tape`]).
     lean: bool,
+}
+
+impl<T> MlpScratch<T> {
+    /// Tells the scratch that the weights of its next passes differ from
+    /// those of its last ones. A scratch told this keeps the weights its
+    /// lean passes cut to the live units from batch to batch, while the
+    /// units stay the same, until it is told again; so its owner must tell
+    /// it of every change. Any other scratch cuts them afresh every pass.
+    pub(crate) fn new_weights(&mut self) {
+        self.cuts.new_weights();
+    }
 }
 
 impl<T: NetScalar> MlpTape<T> {
@@ -103,8 +116,9 @@ pub struct MlpScratch<T = f64> {
     narrow: Vec<T>,
     /// Lane sums of the first layer's bias gradient for a lean tape.
     lanes: Vec<T>,
-    /// A lean tape's weights cut to the live units.
-    gathered: Vec<T>,
+    /// A lean tape's weights cut to the live units, kept while the units
+    /// repeat.
+    cuts: CutWeights<T>,
     /// A lean tape's weight-gradient block on the live units.
     block: Vec<T>,
     /// A lean tape's biases or bias sums of the live units.
@@ -336,7 +350,7 @@ impl Mlp {
             first: when(lean, capacity * width),
             narrow: when(self.narrow_first_gradient(), self.input_dim() * width),
             lanes: when(lean, crate::elementwise::LANES * width),
-            gathered: when(lean, largest_weights),
+            cuts: CutWeights::new(if lean { self.num_layers() } else { 0 }, largest_weights, T::default()),
             block: when(lean, largest_weights),
             sums: when(lean, self.max_width()),
             positive: vec![false; if lean { self.max_width() } else { 0 }],

@@ -246,3 +246,37 @@ fn a_wholly_affine_plant_steps_back_by_columns_to_the_same_bits() {
     }
     assert_ne!(reference.gradients[0], reference.gradients[1], "the heads differ");
 }
+
+#[test]
+fn an_engine_run_again_with_new_weights_gives_a_fresh_engines_results() {
+    // A ReLU actor on states near the origin leaves many hidden units dead
+    // on a whole chunk, so its passes run on weights cut to the live
+    // units; the engine keeps those from step to step and must not keep
+    // them across weights. Only the output layer's weights change, so the
+    // same units die under both weight sets, and a block kept across
+    // them would be taken for the new one.
+    let sys = Swing::new(false, false, AffineParts::NONE);
+    let init = InitialDistribution::UniformBox { low: vec![-0.05, -0.05], high: vec![0.05, 0.05] };
+    let mut rng = stream(4, Purpose::Init, 0, 0);
+    let net = Mlp::new(&[2, 48, 48, 1], Activation::Relu, &mut rng).unwrap();
+    let first = Actor::new(net, sys.bounds.clone()).unwrap();
+    let mut second = first.clone();
+    let params = second.net.params_mut();
+    let output_weights = params.len() - 49..params.len() - 1;
+    params[output_weights].iter_mut().for_each(|p| *p += 0.05 * (2.0 * rng.random::<f64>() - 1.0));
+    let sizes = RolloutSettings { trajectories: 128, horizon: 1, chunk_size: 64, precision: Precision::F32 };
+    let objective = Linear { rho: 0.9, trajectories: sizes.trajectories };
+    for storage in [Storage::Stored, Storage::Recompute] {
+        let engine = || {
+            let mut engine = Rollout::new(&sys, &init, sizes.clone()).unwrap();
+            engine.set_storage(storage);
+            engine
+        };
+        let mut reused = engine();
+        let before = reused.run(&first, &objective, 3, 1, |_, _| vec![BETA]).unwrap();
+        let after = reused.run(&second, &objective, 3, 1, |_, _| vec![BETA]).unwrap();
+        let fresh = engine().run(&second, &objective, 3, 1, |_, _| vec![BETA]).unwrap();
+        assert_ne!(before.gradients, after.gradients, "{storage:?}: the weights change the gradient");
+        assert_eq!(after, fresh, "{storage:?}");
+    }
+}

@@ -11,6 +11,7 @@
 //! for its live units only. Every value computed is the one the dense
 //! passes compute, bit for bit (the tests of `mlp_streamed` compare them).
 
+use super::cut_weights::{CutWeights, Pass};
 use super::live_units::{gather, partial, scatter, LiveUnits};
 use super::{weight, Layer, Mlp, MlpScratch, MlpTape};
 use crate::elementwise::{
@@ -41,7 +42,8 @@ impl Mlp {
         let rows = x.nrows();
         let x = self.map_inputs(x, &mut tape.input);
         let last = self.num_layers() - 1;
-        let MlpScratch { a, b, gathered, positive, .. } = scratch;
+        let MlpScratch { a, b, cuts, positive, .. } = scratch;
+        cuts.start_pass();
         let (mut current, mut next) = (a, b);
         for l in 0..=last {
             let layer = self.layer(l);
@@ -49,7 +51,7 @@ impl Mlp {
             let live_in = l.checked_sub(1).map(|k| &done[k]);
             let inner = live_in.map_or(layer.inputs, LiveUnits::len);
             let input = if l == 0 { x } else { MatRef::from_column_major_slice(&current[..rows * inner], rows, inner) };
-            let w = weight_block(params, &layer, (live_in.and_then(partial), None), gathered);
+            let w = weight_block(params, (l, &layer, Pass::Forward), (live_in.and_then(partial), None), cuts);
             let out: &mut [T] = if l == last { &mut tape.output } else { &mut next[..] };
             let out = &mut out[..rows * layer.outputs];
             product(out, input, w, (rows, layer.outputs, layer.inputs));
@@ -90,6 +92,7 @@ impl Mlp {
         d_x: Option<&mut [T]>,
         scratch: &mut MlpScratch<T>,
     ) {
+        scratch.cuts.start_pass();
         for l in (2..self.num_layers()).rev() {
             self.lean_layer_back(params, l, tape, grad.as_deref_mut(), scratch);
         }
@@ -138,7 +141,7 @@ impl Mlp {
         let (layer, rows) = (self.layer(l), tape.rows);
         let (live_in, live_out) = (&tape.live[l - 1], self.live_out(tape, l));
         let (inner, outer) = (live_in.len(), live_out.map_or(layer.outputs, LiveUnits::len));
-        let MlpScratch { a, b, gathered, block, sums, .. } = scratch;
+        let MlpScratch { a, b, cuts, block, sums, .. } = scratch;
         let delta = MatRef::from_column_major_slice(&a[..rows * outer], rows, outer);
         let y = &tape.hidden[l - 1][..rows * inner];
         if let Some(g) = grad.as_deref_mut() {
@@ -147,7 +150,8 @@ impl Mlp {
             let top = live_out.is_none().then(|| (&a[..rows * outer], rows));
             add_layer_gradient(g, &layer, units, (input.transpose(), delta), block, top);
         }
-        let w = weight_block(params, &layer, (partial(live_in), live_out.and_then(partial)), gathered);
+        let units = (partial(live_in), live_out.and_then(partial));
+        let w = weight_block(params, (l, &layer, Pass::Reverse), units, cuts);
         let below = &mut b[..rows * inner];
         product(below, delta, w.transpose(), (rows, layer.inputs, layer.outputs));
         let next = &mut a[..rows * inner];
@@ -179,8 +183,8 @@ impl Mlp {
         let (first, second, rows) = (self.layer(0), self.layer(1), tape.rows);
         let (live0, live1) = (&tape.live[0], self.live_out(tape, 1));
         let (units, outer) = (live0.len(), live1.map_or(second.outputs, LiveUnits::len));
-        let MlpScratch { a, b, first: h, narrow, lanes, gathered, block, sums, .. } = scratch;
-        let h = self.recompute_first_layer(params, x, live0, (h, gathered, sums));
+        let MlpScratch { a, b, first: h, narrow, lanes, cuts, block, sums, .. } = scratch;
+        let h = self.recompute_first_layer(params, x, live0, (h, cuts, sums));
         let delta = MatRef::from_column_major_slice(&a[..rows * outer], rows, outer);
         if let Some(g) = grad.as_deref_mut() {
             let blocks = (partial(live0), live1.and_then(partial));
@@ -196,7 +200,8 @@ impl Mlp {
             let top = live1.is_none().then(|| (&a[..rows * outer], rows));
             add_layer_gradient(g, &second, blocks, (hm, delta), block, top);
         }
-        let w = weight_block(params, &second, (partial(live0), live1.and_then(partial)), gathered);
+        let cut = (partial(live0), live1.and_then(partial));
+        let w = weight_block(params, (1, &second, Pass::Reverse), cut, cuts);
         let below = &mut b[..units * rows];
         product(below, w, delta.transpose(), (second.inputs, rows, second.outputs));
         let next = &mut a[..units * rows];
@@ -216,7 +221,7 @@ impl Mlp {
             }
         }
         if let Some(dx) = d_x {
-            let w = weight_block(params, &first, (None, partial(live0)), gathered);
+            let w = weight_block(params, (0, &first, Pass::Reverse), (None, partial(live0)), cuts);
             product(&mut dx[..rows * first.inputs], delta, w.transpose(), (rows, first.inputs, first.outputs));
             self.unmap_input_gradient(dx, rows);
         }
@@ -230,12 +235,12 @@ impl Mlp {
         params: &[T],
         x: MatRef<'_, T>,
         live: &LiveUnits,
-        (h, gathered, bias): (&'h mut [T], &mut [T], &mut [T]),
+        (h, cuts, bias): (&'h mut [T], &mut CutWeights<T>, &mut [T]),
     ) -> &'h [T] {
         let (first, rows, units) = (self.layer(0), x.nrows(), live.len());
         assert!(rows * units <= h.len(), "scratch made for another network");
         let h = &mut h[..units * rows];
-        let w = weight_block(params, &first, (None, partial(live)), gathered);
+        let w = weight_block(params, (0, &first, Pass::Reverse), (None, partial(live)), cuts);
         product(h, w.transpose(), x.transpose(), (first.outputs, rows, first.inputs));
         let all_bias = &params[first.bias..first.bias + first.outputs];
         let bias = gather(bias, (all_bias, first.outputs), partial(live), None);
@@ -264,19 +269,20 @@ fn transpose_into<'d, T: Copy>(dst: &'d mut [T], src: &[T], height: usize) -> &'
     dst
 }
 
-/// Layer `layer`'s weights on the rows and columns `units` (all where
-/// `None`): a view of `params`, or the block gathered into `gathered`.
+/// Layer `l`'s weights (`layer`) on the rows and columns `units` (all
+/// where `None`) for `pass`: a view of `params`, or the block cut in
+/// `cuts`.
 fn weight_block<'p, T: NetScalar>(
     params: &'p [T],
-    layer: &Layer,
+    (l, layer, pass): (usize, &Layer, Pass),
     (rows, cols): (Option<&LiveUnits>, Option<&LiveUnits>),
-    gathered: &'p mut [T],
+    cuts: &'p mut CutWeights<T>,
 ) -> MatRef<'p, T> {
     if rows.is_none() && cols.is_none() {
         return weight(params, layer);
     }
     let (height, width) = (rows.map_or(layer.inputs, LiveUnits::len), cols.map_or(layer.outputs, LiveUnits::len));
-    let block = gather(gathered, (&params[layer.weight..layer.bias], layer.inputs), rows, cols);
+    let block = cuts.cut((l, pass), (&params[layer.weight..layer.bias], layer.inputs), (rows, cols));
     MatRef::from_column_major_slice(block, height, width)
 }
 

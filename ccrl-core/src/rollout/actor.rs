@@ -54,10 +54,12 @@ impl<T: NetScalar> ActorPasses<T> {
         net_bytes * (horizon as f64 + 1.0) * cap as f64 * width
     }
 
-    /// Takes the actor's current weights, in `T`.
+    /// Takes the actor's current weights, in `T`. The weights change only
+    /// here, so the scratch may keep its cut weights until the next load.
     pub(super) fn load(&mut self, actor: &Actor) {
         self.params.clear();
         self.params.extend(actor.net.params().iter().map(|&p| T::from_f64(p)));
+        self.scratch.new_weights();
     }
 
     /// The squashed actions at step `t`'s states; the tape is written with
