@@ -225,8 +225,9 @@ impl CcacObjective<'_> {
         let fitted = rows * count;
         let in0 = MatRef::from_column_major_slice(&ch.critic_in0[..fitted * (n + m)], fitted, n + m);
         let in_n = MatRef::from_column_major_slice(&ch.critic_in_n[..rows * (n + m)], rows, n + m);
-        self.critic.net.forward(in0, &mut ch.critic_tape0);
-        self.critic.net.forward(in_n, &mut ch.critic_tape_n);
+        let (net, scratch) = (&self.critic.net, &mut ch.critic_scratch);
+        net.forward_kept(net.params(), in0, &mut ch.critic_tape0, scratch);
+        net.forward_kept(net.params(), in_n, &mut ch.critic_tape_n, scratch);
 
         let mut reward_sum = 0.0;
         let mut critic_loss_sum = 0.0;
@@ -270,8 +271,8 @@ impl Objective for CcacObjective<'_> {
             worst: vec![(f64::NEG_INFINITY, 0); cap],
             critic_in0: vec![0.0; fitted * width],
             critic_in_n: vec![0.0; cap * width],
-            critic_tape0: net.new_tape(fitted),
-            critic_tape_n: net.new_tape(cap),
+            critic_tape0: net.new_lean_tape(fitted),
+            critic_tape_n: net.new_lean_tape(cap),
             critic_scratch: net.new_scratch(fitted),
             dout: vec![0.0; fitted],
             dq: vec![0.0; cap * width],
@@ -287,8 +288,8 @@ impl Objective for CcacObjective<'_> {
 
     fn chunk_bytes(&self, cap: usize) -> f64 {
         let fitted = (cap * self.settings.critic_states.count(self.horizon)) as f64;
-        let sizes = self.critic.net.sizes();
-        8.0 * (fitted + cap as f64) * (sizes[0] + sizes.iter().sum::<usize>()) as f64
+        let net = &self.critic.net;
+        8.0 * (fitted + cap as f64) * (net.input_dim() + net.tape_width(true)) as f64
     }
 
     fn measure(&self, paths: &Trajectories, chunk: &mut CcacChunk) {

@@ -284,7 +284,8 @@ impl Mlp {
     /// A tape for batches of up to `capacity` rows that leaves out the first
     /// hidden layer when [`Mlp::recomputes_first_layer`] says so: the
     /// reverse pass computes it again from the inputs, with the same
-    /// values. Written by [`Mlp::forward_streamed`] only.
+    /// values. Written by [`Mlp::forward_streamed`] or [`Mlp::forward_kept`]
+    /// only.
     ///
     /// Its passes also leave out the hidden units that a batch keeps at
     /// zero on every row ([`MlpTape::live_units`]): their terms add nothing
