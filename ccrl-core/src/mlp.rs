@@ -351,7 +351,7 @@ impl Mlp {
             first: when(lean, capacity * width),
             narrow: when(self.narrow_first_gradient(), self.input_dim() * width),
             lanes: when(lean, crate::elementwise::LANES * width),
-            cuts: CutWeights::new(if lean { self.num_layers() } else { 0 }, largest_weights, T::default()),
+            cuts: CutWeights::new(if lean { self.num_layers() } else { 0 }, largest_weights),
             block: when(lean, largest_weights),
             sums: when(lean, self.max_width()),
             positive: vec![false; if lean { self.max_width() } else { 0 }],

@@ -93,10 +93,10 @@ impl<T> CutWeights<T> {
     }
 }
 
-impl<T: Copy> CutWeights<T> {
+impl<T: Copy + Default> CutWeights<T> {
     /// Room for the blocks of `layers` layers of at most `largest` weights.
-    pub(super) fn new(layers: usize, largest: usize, zero: T) -> Self {
-        let block = || CutBlock { valid: false, units: (None, None), block: vec![zero; largest] };
+    pub(super) fn new(layers: usize, largest: usize) -> Self {
+        let block = || CutBlock { valid: false, units: (None, None), block: vec![T::default(); largest] };
         Self { trusted: false, blocks: (0..2 * layers).map(|_| block()).collect() }
     }
 
@@ -136,7 +136,7 @@ mod tests {
 
     #[test]
     fn an_untold_scratch_cuts_every_pass_afresh() {
-        let mut cuts = CutWeights::new(1, 6, 0.0);
+        let mut cuts = CutWeights::<f64>::new(1, 6);
         let rows = units(3, &[true, false, true]);
         cuts.start_pass();
         assert_eq!(cuts.cut((0, Pass::Forward), (&weights(0.0), 3), (Some(&rows), None)), &[0.0, 2.0, 3.0, 5.0]);
@@ -146,7 +146,7 @@ mod tests {
 
     #[test]
     fn a_told_scratch_keeps_a_block_while_the_units_and_weights_stay() {
-        let mut cuts = CutWeights::new(1, 6, 0.0);
+        let mut cuts = CutWeights::<f64>::new(1, 6);
         let (rows, cols) = (units(3, &[true, false, true]), units(2, &[false, true]));
         cuts.new_weights();
         cuts.start_pass();

@@ -149,7 +149,7 @@ impl<S: System, O: Objective> Pass<'_, S, O> {
         recompute: bool,
         decide: impl FnOnce(SafeCount, &O::Totals) -> Vec<O::Head>,
     ) -> RolloutRun<O::Totals> {
-        spaces.prepare(self.system, self.settings, self.actor, self.objective, (width, !recompute));
+        spaces.prepare(self.system, self.settings, self.actor, self.objective, width);
         let (safety, totals) = self.forward_phase(spaces);
         let heads = decide(safety, &totals);
         let gradients = self.reverse_phase(spaces, recompute, &heads);

@@ -54,41 +54,38 @@ impl<T: NetScalar, C> Workspace<T, C> {
 }
 
 /// The workspaces of one number type (one per chunk, or a pool of one per
-/// thread), and the actor shape and form they were made for.
+/// thread), and the actor shape they were made for.
 pub(super) struct Workspaces<T, C> {
     pub(super) chunks: Vec<Workspace<T, C>>,
     shape: Vec<usize>,
-    stored: bool,
 }
 
 impl<T, C> Default for Workspaces<T, C> {
     fn default() -> Self {
-        Self { chunks: Vec::new(), shape: Vec::new(), stored: false }
+        Self { chunks: Vec::new(), shape: Vec::new() }
     }
 }
 
 impl<T: NetScalar, C: Send> Workspaces<T, C> {
     /// Makes `width` workspaces that fit `actor` and `objective`, reusing
-    /// the current ones when they do; `stored` says whether they are kept
-    /// from the forward to the reverse phase (the stored form) or reused
-    /// for every chunk in turn.
+    /// the current ones when they do. A workspace is the same whether it
+    /// is kept from the forward to the reverse phase (the stored form) or
+    /// reused for every chunk in turn.
     pub(super) fn prepare<S: System, O: Objective<Chunk = C>>(
         &mut self,
         system: &S,
         settings: &RolloutSettings,
         actor: &Actor,
         objective: &O,
-        (width, stored): (usize, bool),
+        width: usize,
     ) {
         let fits = self.chunks.len() == width
-            && self.stored == stored
             && self.shape == actor.net.sizes()
             && self.chunks.iter().all(|ws| objective.fits(&ws.method));
         if !fits {
             self.chunks =
                 (0..width).into_par_iter().map(|_| Workspace::new(system, settings, actor, objective)).collect();
             self.shape = actor.net.sizes().to_vec();
-            self.stored = stored;
         }
     }
 }
