@@ -403,9 +403,10 @@ struct Variant<T> {
     trips: Vec<f64>,
 }
 
-/// Runs `iterations` timed rounds: each variant's iteration, its floor
-/// (from its metered products) alone and with its threads together, and
-/// its trip to memory. Returns each
+/// Runs `iterations` timed rounds: each variant's iteration (a number
+/// type's variants back to back), then its floor (from its metered
+/// products) alone and with its threads together, and its trip to memory.
+/// Returns each
 /// round's steal share and the last round's times of one product alone.
 fn timed_rounds<T: Trainer + Send>(
     variants: &mut [Variant<T>],
@@ -422,13 +423,22 @@ fn timed_rounds<T: Trainer + Send>(
         // count); the last round's times are kept for the per-shape table.
         latest_alone.clear();
         let mut round_times = RoundTimes::default();
-        for k in round_order(variants.len(), round) {
-            let v = &mut variants[k];
-            let start = Instant::now();
-            v.pool.install(|| v.trainer.next_iter())?;
-            v.seconds.push(start.elapsed().as_secs_f64());
-            let alone = latest_alone.entry(v.precision == Precision::F32).or_default();
-            v.time_beside(&metered[k].products, alone, &mut round_times, trip);
+        let precisions: Vec<Precision> = variants.iter().map(|v| v.precision).collect();
+        for group in same_precision_runs(&round_order(variants.len(), round), &precisions) {
+            // A number type's thread counts run back to back, before the
+            // timings beside them, so that the host's speed, which drifts
+            // over seconds, is nearly the same in the iterations compared.
+            for &k in &group {
+                let v = &mut variants[k];
+                let start = Instant::now();
+                v.pool.install(|| v.trainer.next_iter())?;
+                v.seconds.push(start.elapsed().as_secs_f64());
+            }
+            for &k in &group {
+                let v = &mut variants[k];
+                let alone = latest_alone.entry(v.precision == Precision::F32).or_default();
+                v.time_beside(&metered[k].products, alone, &mut round_times, trip);
+            }
         }
         steal.push(round_start.zip(CpuTimes::now()).and_then(|(a, b)| b.steal_share_since(&a)));
         eprintln!("round {} of {}", round + 1, iterations);
@@ -499,6 +509,19 @@ fn round_order(variants: usize, round: usize) -> Vec<usize> {
     } else {
         order.rev().collect()
     }
+}
+
+/// `order` cut where the number type changes: the runs of consecutive
+/// variants of one number type (`precisions[k]` is variant `k`'s).
+fn same_precision_runs(order: &[usize], precisions: &[Precision]) -> Vec<Vec<usize>> {
+    let mut runs: Vec<Vec<usize>> = Vec::new();
+    for &k in order {
+        match runs.last_mut() {
+            Some(run) if precisions[run[0]] == precisions[k] => run.push(k),
+            _ => runs.push(vec![k]),
+        }
+    }
+    runs
 }
 
 /// Seconds the tallied products take on one thread at the times of one
@@ -580,5 +603,15 @@ mod tests {
         assert_eq!(round_order(3, 1), [2, 1, 0]);
         assert_eq!(round_order(3, 2), [0, 1, 2]);
         assert!(round_order(0, 1).is_empty());
+    }
+
+    #[test]
+    fn a_number_types_variants_run_together_in_round_order() {
+        let precisions = [Precision::F32, Precision::F32, Precision::F64, Precision::F64];
+        assert_eq!(same_precision_runs(&round_order(4, 0), &precisions), [vec![0, 1], vec![2, 3]]);
+        assert_eq!(same_precision_runs(&round_order(4, 1), &precisions), [vec![3, 2], vec![1, 0]]);
+        let mixed = [Precision::F32, Precision::F64, Precision::F32];
+        assert_eq!(same_precision_runs(&[0, 1, 2], &mixed), [vec![0], vec![1], vec![2]]);
+        assert!(same_precision_runs(&[], &mixed).is_empty());
     }
 }
