@@ -406,8 +406,8 @@ struct Variant<T> {
 /// Runs `iterations` timed rounds: each variant's iteration (a number
 /// type's variants back to back), then its floor (from its metered
 /// products) alone and with its threads together, and its trip to memory.
-/// Returns each
-/// round's steal share and the last round's times of one product alone.
+/// Returns each round's steal share and the last round's times of one
+/// product alone.
 fn timed_rounds<T: Trainer + Send>(
     variants: &mut [Variant<T>],
     metered: &[Metered],
