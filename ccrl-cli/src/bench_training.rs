@@ -416,6 +416,7 @@ fn timed_rounds<T: Trainer + Send>(
 ) -> Result<(Vec<Option<f64>>, AloneTimes)> {
     let mut steal = Vec::with_capacity(iterations);
     let mut latest_alone = AloneTimes::new();
+    let precisions: Vec<Precision> = variants.iter().map(|v| v.precision).collect();
     for round in 0..iterations {
         let round_start = CpuTimes::now();
         // Variants of one number type have the same products: their
@@ -423,7 +424,6 @@ fn timed_rounds<T: Trainer + Send>(
         // count); the last round's times are kept for the per-shape table.
         latest_alone.clear();
         let mut round_times = RoundTimes::default();
-        let precisions: Vec<Precision> = variants.iter().map(|v| v.precision).collect();
         for group in same_precision_runs(&round_order(variants.len(), round), &precisions) {
             // A number type's thread counts run back to back, before the
             // timings beside them, so that the host's speed, which drifts
