@@ -216,6 +216,14 @@ impl IterationTiming {
         median_ratio(&self.seconds, &faster.seconds)
     }
 
+    /// The lower and upper quartile of the rounds' ratios whose median is
+    /// [`IterationTiming::speedup_to`]: how far the host moved the figure
+    /// within this one run.
+    pub fn speedup_quartiles_to(&self, faster: &IterationTiming) -> (f64, f64) {
+        let ratios: Vec<f64> = self.seconds.iter().zip(&faster.seconds).map(|(a, b)| a / b).collect();
+        (quantile(&ratios, 0.25), quantile(&ratios, 0.75))
+    }
+
     /// [`IterationTiming::speedup_to`] over only the rounds in which the
     /// host took at most `limit` of the machine's processor time, and how
     /// many rounds those were; `None` when no round is known to be that
@@ -536,6 +544,20 @@ fn median_ratio(numerators: &[f64], denominators: &[f64]) -> f64 {
     median(&ratios)
 }
 
+/// The `q`-quantile of `xs` (`0 <= q <= 1`), interpolated linearly between
+/// the sorted values; NaN for no values.
+fn quantile(xs: &[f64], q: f64) -> f64 {
+    let mut v = xs.to_vec();
+    v.sort_by(f64::total_cmp);
+    let Some(last) = v.len().checked_sub(1) else { return f64::NAN };
+    let position = q.clamp(0.0, 1.0) * last as f64;
+    let (below, fraction) = (position.floor() as usize, position.fract());
+    let above = (below + 1).min(last);
+    v[below] + fraction * (v[above] - v[below])
+}
+
+/// The middle of `xs`: the mean of the two middle values when their number
+/// is even.
 pub(crate) fn median(xs: &[f64]) -> f64 {
     let mut v = xs.to_vec();
     v.sort_by(f64::total_cmp);
@@ -554,6 +576,20 @@ mod tests {
     fn timing(seconds: Vec<f64>, floors: Vec<f64>) -> IterationTiming {
         let rounds = seconds.len();
         IterationTiming::of_rounds(1, seconds, floors, vec![0.0; rounds], vec![None; rounds])
+    }
+
+    #[test]
+    fn quantiles_interpolate_between_the_sorted_values() {
+        let xs = [4.0, 1.0, 3.0, 2.0, 5.0];
+        assert_eq!(quantile(&xs, 0.0), 1.0);
+        assert_eq!(quantile(&xs, 0.25), 2.0);
+        assert_eq!(quantile(&xs, 0.5), median(&xs));
+        assert_eq!(quantile(&xs, 1.0), 5.0);
+        assert_eq!(quantile(&[1.0, 2.0], 0.25), 1.25);
+        assert!(quantile(&[], 0.5).is_nan());
+        // Rounds 4/2, 3/2, 2/2, 8/2: ratios 2, 1.5, 1, 4.
+        let (one, two) = (timing(vec![4.0, 3.0, 2.0, 8.0], vec![1.0; 4]), timing(vec![2.0; 4], vec![1.0; 4]));
+        assert_eq!(one.speedup_quartiles_to(&two), (1.375, 2.5));
     }
 
     #[test]

@@ -25,26 +25,10 @@ fn precision_name(p: Precision) -> &'static str {
 /// products by shape and the speed-up from one to two threads.
 pub(crate) fn markdown(config: &ExperimentConfig, plan: &TrainingBenchPlan, timings: &[IterationTiming]) -> String {
     let mut md = format!(
-        "# One training iteration of {}\n\nMedian over {} iterations per variant (after {} untimed), the variants taking turns (in reverse order every other round; a number type's thread counts back to back, and the timings beside them after both). Floor: the iteration's own products (counted on one metered iteration) timed alone on one thread, divided by the threads, again after every timed iteration; × floor is the median of each round's ratio. The actor's passes leave out the hidden units that a batch keeps at zero on every row; the floor on all units is that of the same products on every unit (the dense iteration's shapes, timed the same way).\n\n| actor passes | threads | median (s) | min–max (s) | GFLOP | floor (s) | × floor | product rate (GFLOP/s per thread) | GFLOP on all units | floor on all units (s) | × that floor |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "# One training iteration of {}\n\nMedian over {} iterations per variant (after {} untimed), the variants taking turns (in reverse order every other round; a number type's thread counts back to back, and the timings beside them after both). Floor: the iteration's own products (counted on one metered iteration) timed alone on one thread, divided by the threads, again after every timed iteration; × floor is the median of each round's ratio. The actor's passes leave out the hidden units that a batch keeps at zero on every row; the floor on all units is that of the same products on every unit (the dense iteration's shapes, timed the same way). Faster than 1 thread: the median of each round's ratio of the one-thread iteration to this one, run right beside it; the medians in the table come from different rounds, so their ratio is not this figure.\n",
         config.name, plan.iterations, plan.warmup
     );
-    for t in timings {
-        let (lo, hi) = t.seconds.iter().fold((f64::INFINITY, 0.0f64), |(l, h), &s| (l.min(s), h.max(s)));
-        let _ = writeln!(
-            md,
-            "| {} | {} | {:.4} | {lo:.4}–{hi:.4} | {:.2} | {:.4} | {:.2} | {:.1} | {:.2} | {:.4} | {:.2} |",
-            precision_name(t.precision),
-            t.threads,
-            t.median,
-            t.flops / 1e9,
-            t.floor,
-            t.floor_multiple(),
-            t.product_rate(),
-            t.uncut_flops / 1e9,
-            median(&t.uncut_floors),
-            t.uncut_floor_multiple()
-        );
-    }
+    iteration_table(&mut md, timings);
     together_table(&mut md, timings);
     trip_table(&mut md, timings);
     steal_paragraph(&mut md, timings);
@@ -70,6 +54,36 @@ pub(crate) fn markdown(config: &ExperimentConfig, plan: &TrainingBenchPlan, timi
     }
     speedup_lines(&mut md, plan, timings);
     md
+}
+
+/// The one-thread variant of `t`'s number type, when `t` runs on more.
+fn one_thread_beside<'a>(timings: &'a [IterationTiming], t: &IterationTiming) -> Option<&'a IterationTiming> {
+    timings.iter().find(|o| o.precision == t.precision && o.threads == 1 && t.threads > 1)
+}
+
+/// The variants' medians against their floors, and each one's speed-up
+/// from one thread paired round by round.
+fn iteration_table(md: &mut String, timings: &[IterationTiming]) {
+    md.push_str("\n| actor passes | threads | median (s) | min–max (s) | faster than 1 thread (median of each round's ratio) | GFLOP | floor (s) | × floor | product rate (GFLOP/s per thread) | GFLOP on all units | floor on all units (s) | × that floor |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
+    for t in timings {
+        let (lo, hi) = t.seconds.iter().fold((f64::INFINITY, 0.0f64), |(l, h), &s| (l.min(s), h.max(s)));
+        let one = one_thread_beside(timings, t);
+        let speedup = one.map_or("–".to_string(), |o| format!("{:.2}", o.speedup_to(t)));
+        let _ = writeln!(
+            md,
+            "| {} | {} | {:.4} | {lo:.4}–{hi:.4} | {speedup} | {:.2} | {:.4} | {:.2} | {:.1} | {:.2} | {:.4} | {:.2} |",
+            precision_name(t.precision),
+            t.threads,
+            t.median,
+            t.flops / 1e9,
+            t.floor,
+            t.floor_multiple(),
+            t.product_rate(),
+            t.uncut_flops / 1e9,
+            median(&t.uncut_floors),
+            t.uncut_floor_multiple()
+        );
+    }
 }
 
 /// The one-thread metered iteration's products by shape: where the
@@ -168,9 +182,10 @@ fn speedup_lines(md: &mut String, plan: &TrainingBenchPlan, timings: &[Iteration
                 }
                 None => String::new(),
             };
+            let (low, high) = one.speedup_quartiles_to(two);
             let _ = writeln!(
                 md,
-                "\n{}: 1 to 2 threads, {:.2}x faster (median of each round's ratio){quiet}; the products alone, timed on both threads together in the same rounds, {:.2}x.",
+                "\n{}: 1 to 2 threads, {:.2}x faster (median of each round's ratio; the middle half of the rounds {low:.2}-{high:.2}x){quiet}; the products alone, timed on both threads together in the same rounds, {:.2}x.",
                 precision_name(*p),
                 one.speedup_to(two),
                 one.products_speedup_to(two)
@@ -184,7 +199,7 @@ fn speedup_lines(md: &mut String, plan: &TrainingBenchPlan, timings: &[Iteration
 fn together_table(md: &mut String, timings: &[IterationTiming]) {
     md.push_str("\nThe floor with the threads together: every shape of the iteration's products timed on all of the variant's threads at once, the threads' rates added, after every timed iteration (on one thread, the floor above). A host that runs other work on the cores behind the processors slows them without counting as steal time; so do two threads sharing the caches and the memory. The products' own speed-up is the median of each round's ratio to the one-thread floor of the same number type.\n\n| actor passes | threads | floor, threads together (s) | × that floor | products' own speed-up from 1 thread |\n|---|---|---|---|---|\n");
     for t in timings {
-        let one = timings.iter().find(|o| o.precision == t.precision && o.threads == 1 && t.threads > 1);
+        let one = one_thread_beside(timings, t);
         let speedup = one.map_or("–".to_string(), |o| format!("{:.2}", o.products_speedup_to(t)));
         let _ = writeln!(
             md,
@@ -263,6 +278,18 @@ mod tests {
     fn timing(threads: usize, seconds: Vec<f64>, steal: Vec<Option<f64>>) -> IterationTiming {
         let rounds = seconds.len();
         IterationTiming::of_rounds(threads, seconds, vec![0.5; rounds], vec![0.25; rounds], steal)
+    }
+
+    #[test]
+    fn the_iteration_table_pairs_the_speed_up_round_by_round() {
+        // Rounds 2/1, 4/1, 3/3: ratios 2, 4, 1, median 2; the medians'
+        // ratio would be 3 / 1.
+        let (one, two) = (timing(1, vec![2.0, 4.0, 3.0], vec![None; 3]), timing(2, vec![1.0, 1.0, 3.0], vec![None; 3]));
+        let mut md = String::new();
+        iteration_table(&mut md, &[one, two]);
+        let rows: Vec<&str> = md.lines().filter(|l| l.starts_with("| f32")).collect();
+        assert!(rows[0].starts_with("| f32 | 1 | 3.0000 | 2.0000–4.0000 | – |"), "{md}");
+        assert!(rows[1].starts_with("| f32 | 2 | 1.0000 | 1.0000–3.0000 | 2.00 |"), "{md}");
     }
 
     #[test]
