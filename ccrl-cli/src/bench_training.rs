@@ -220,7 +220,7 @@ impl IterationTiming {
     /// [`IterationTiming::speedup_to`]: how far the host moved the figure
     /// within this one run.
     pub fn speedup_quartiles_to(&self, faster: &IterationTiming) -> (f64, f64) {
-        let ratios: Vec<f64> = self.seconds.iter().zip(&faster.seconds).map(|(a, b)| a / b).collect();
+        let ratios = round_ratios(&self.seconds, &faster.seconds);
         (quantile(&ratios, 0.25), quantile(&ratios, 0.75))
     }
 
@@ -540,8 +540,12 @@ fn floor_seconds(tally: &ProductTally, alone: &mut BTreeMap<ProductShape, f64>) 
 
 /// The median over rounds of `numerators[i] / denominators[i]`.
 fn median_ratio(numerators: &[f64], denominators: &[f64]) -> f64 {
-    let ratios: Vec<f64> = numerators.iter().zip(denominators).map(|(a, b)| a / b).collect();
-    median(&ratios)
+    median(&round_ratios(numerators, denominators))
+}
+
+/// Each round's `numerators[i] / denominators[i]`.
+fn round_ratios(numerators: &[f64], denominators: &[f64]) -> Vec<f64> {
+    numerators.iter().zip(denominators).map(|(a, b)| a / b).collect()
 }
 
 /// The `q`-quantile of `xs` (`0 <= q <= 1`), interpolated linearly between
